@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "dynaflow_drake.data.mocap_commands",
     "dynaflow_drake.expert.commands",
     "dynaflow_drake.flow.commands",
+    "dynaflow_drake.eval.commands",
     "dynaflow_drake.hardware.commands",
     "dynaflow_drake.montecarlo.commands",
 )

@@ -1,0 +1,273 @@
+"""CLI `dynaflow evaluate`: the SAE/TRE benchmark of checkpoints on the same held-out windows and noise.
+
+Every checkpoint plans from the same n held-out (x0, c) of the dataset (or of all its trajectories,
+`--windows all`) with the same fixed initial
+Gaussian sample; SAE is computed over all H transitions of every plan (x0 -> first state included),
+TRE per plan against the reference window; K plans per entry are also tracked in simulation.
+Writes results.json (statistics and the protocol), metrics.npz (the values), sae_tre.png and tracking.png.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from pathlib import Path
+
+from dynaflow_drake.errors import UserInputError
+
+DATA_LABEL = "Data"
+CHECKPOINT_RULE = ("the EMA weights of the checkpoint each directory holds (its checkpoint.json 'step'; the trainer "
+                   "keeps only its latest save, so this is the final checkpoint of the run, not one chosen by a score)")
+SPLIT_KEYS = ("held_out_fraction", "seed", "horizon")
+WINDOW_RULES = {"held-out": "n windows drawn uniformly (with replacement) from the held-out trajectories of the checkpoints' split",
+                "all": "n windows drawn uniformly (with replacement) from every trajectory of the dataset"}
+WINDOW_SOURCES = tuple(WINDOW_RULES)
+PHI_RULE = "DynaFlow states and SA-Rollout: Φ in MuJoCo C (float64) on a CPU, MJX (float32) on an accelerator, as the planner"
+
+
+def register(subparsers, bench) -> None:
+    ev = subparsers.add_parser("evaluate", help="SAE/TRE benchmark of checkpoints on held-out windows (results.json, box plot, tracking)")
+    ev.add_argument("--dataset", type=Path, required=True, help="the dataset the checkpoints were trained on")
+    ev.add_argument("--checkpoint", action="append", required=True, metavar="NAME=PATH",
+                    help="a checkpoint directory and its label (repeat per method); an 'sa' checkpoint gives NAME-State and NAME-Rollout")
+    ev.add_argument("--out", type=Path, required=True, help="folder for results.json, metrics.npz, sae_tre.png, tracking.png")
+    ev.add_argument("--n", type=int, default=256, help="held-out windows (plans per method)")
+    ev.add_argument("--seed", type=int, default=0, help="seed of the window draw")
+    ev.add_argument("--windows", choices=WINDOW_SOURCES, default="held-out",
+                    help="draw from the checkpoints' held-out trajectories, or from all (a single-clip dataset has no held-out part)")
+    ev.add_argument("--noise-seed", type=int, help="seed of the fixed initial Gaussian sample shared by all methods (default: --seed)")
+    ev.add_argument("--flow-steps", type=int, default=1, help="Euler steps of the flow ODE")
+    ev.add_argument("--sae-iterations", type=int, help="inverse-dynamics iteration budget (default: dynaflow_drake.eval.sae.ITERATIONS)")
+    ev.add_argument("--sae-lr", type=float, help="inverse-dynamics learning rate (default: dynaflow_drake.eval.sae.LR)")
+    ev.add_argument("--sae-tol", type=float, help="inverse-dynamics projected-gradient tolerance (default: dynaflow_drake.eval.sae.TOL)")
+    ev.add_argument("--sae-batch", type=int, default=4096,
+                    help="inverse-dynamics rows (transition x start) solved together; the default covers n*H = 256*16 per start")
+    ev.add_argument("--tracking", type=int, default=4, metavar="K", help="plans per entry tracked in simulation (0: skip)")
+    ev.add_argument("--allow-dataset-mismatch", action="store_true",
+                    help="evaluate checkpoints trained on another dataset (recorded; their held-out split is then not held out)")
+    ev.add_argument("--log-y", action="store_true", help="log-scale axes in the box plot")
+    ev.set_defaults(func=_evaluate)
+
+
+def parse_checkpoints(specs: list[str]) -> dict[str, Path]:
+    """{NAME: PATH} from 'NAME=PATH' strings, with one-line errors for malformed or repeated names."""
+    out: dict[str, Path] = {}
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not name.strip() or not path.strip():
+            raise UserInputError(f"--checkpoint: expected NAME=PATH, got {spec!r}")
+        name = name.strip()
+        if name in out or name == DATA_LABEL:
+            raise UserInputError(f"--checkpoint: name {name!r} is {'reserved' if name == DATA_LABEL else 'given twice'}; pick distinct names")
+        out[name] = Path(path.strip())
+    return out
+
+
+def _evaluate(args) -> int:
+    solver = {k: v for k, v in (("iterations", args.sae_iterations), ("lr", args.sae_lr), ("tol", args.sae_tol)) if v is not None}
+    results = evaluate(args.dataset, parse_checkpoints(args.checkpoint), args.out, n=args.n, seed=args.seed,
+                       windows_from=args.windows, noise_seed=args.noise_seed, flow_steps=args.flow_steps, solver=solver,
+                       sae_batch=args.sae_batch, tracking=args.tracking, allow_dataset_mismatch=args.allow_dataset_mismatch,
+                       log_y=args.log_y)
+    print(_table(results))
+    print(f"results: {Path(args.out) / 'results.json'}")
+    return 0
+
+
+def _table(results: dict) -> str:
+    """A plain-text summary: SAE and TRE mean/median and tracking survival per entry."""
+    rows = [f"{'entry':<18}{'SAE mean':>11}{'SAE median':>12}{'TRE mean':>11}{'TRE median':>12}{'survived':>10}"]
+    for label, e in results["entries"].items():
+        tre = e.get("tre") or {"mean": float("nan"), "median": float("nan")}
+        trk = e.get("tracking")
+        survived = f"{trk['survived']}/{trk['runs']}" if trk else "-"
+        rows.append(f"{label:<18}{e['sae']['mean']:>11.4g}{e['sae']['median']:>12.4g}{tre['mean']:>11.4g}{tre['median']:>12.4g}{survived:>10}")
+    return "\n".join(rows)
+
+
+def _checkpoint_info(checkpoints: dict[str, Path]) -> dict[str, dict]:
+    from dynaflow_drake.flow.checkpoint import read_manifest
+
+    info = {}
+    for name, path in checkpoints.items():
+        meta = read_manifest(path)
+        tc = meta["train_config"]
+        info[name] = {"path": str(path), "method": tc["method"], "step": meta["step"], "train_steps": tc["steps"],
+                      "complete": meta["step"] >= tc["steps"], "param_count": meta.get("param_count"),
+                      "dataset_hash": meta.get("dataset_hash"), "model_hash": meta["model_hash"],
+                      "saved_at": meta.get("saved_at"), "split": {k: tc.get(k) for k in SPLIT_KEYS}, "train_config": tc}
+    return info
+
+
+def _check_consistent(info: dict[str, dict], data_hash: str, allow_dataset_mismatch: bool) -> None:
+    """All checkpoints must share the robot model and the held-out split, and (unless allowed) the dataset."""
+    names = list(info)
+    first = info[names[0]]
+    for name in names[1:]:
+        for key in ("model_hash", "split"):
+            if info[name][key] != first[key]:
+                raise UserInputError(f"--checkpoint {name}: {key} {info[name][key]} differs from {names[0]}'s {first[key]}; "
+                                     "methods must share the robot model and the held-out split to be compared")
+    for name, i in info.items():
+        if i["dataset_hash"] != data_hash and not allow_dataset_mismatch:
+            raise UserInputError(f"--checkpoint {name}: trained on dataset {str(i['dataset_hash'])[:12]}…, --dataset has hash "
+                                 f"{data_hash[:12]}… (pass --allow-dataset-mismatch to evaluate anyway)")
+
+
+def _draw_windows(dataset: Path, ds, train_config, n: int, seed: int, source: str) -> dict:
+    """n windows (numpy) drawn uniformly with seed `seed` from the held-out trajectories of the checkpoints' split, or from all."""
+    import jax
+    import numpy as np
+
+    from dynaflow_drake.data.windows import split_by_trajectory
+    from dynaflow_drake.flow import batches
+    from dynaflow_drake.flow.evaluation import held_out_windows
+
+    if source not in WINDOW_SOURCES:
+        raise UserInputError(f"--windows: expected one of {list(WINDOW_SOURCES)}, got {source!r}")
+    if source == "held-out":
+        _, held = split_by_trajectory(ds, train_config.held_out_fraction, train_config.seed)
+        if held.size == 0:
+            raise UserInputError(f"{dataset}: the checkpoints' split (held_out_fraction {train_config.held_out_fraction}) holds out "
+                                 f"no trajectory of the {ds.n_trajectories}; pass --windows all to evaluate on all of them")
+        return held_out_windows(dataset, train_config, n, seed)
+    arrays = batches.device_arrays(ds, np.arange(ds.n_trajectories), train_config.horizon)
+    return {k: np.asarray(v) for k, v in batches.sample_windows(arrays, jax.random.PRNGKey(seed), n, train_config.horizon).items()}
+
+
+def _phi(cfg):
+    """Φ(x0 (B,37), U (B,H,12)) -> (B,H,37) as the planner rolls DynaFlow out: MuJoCo C on a CPU, MJX on an accelerator."""
+    import jax
+    import numpy as np
+
+    from dynaflow_drake.physics.mjx_rollout import jitted_rollout
+    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
+
+    if jax.default_backend() == "cpu":
+        sim = MujocoRollout(cfg)
+        return lambda x0, U: sim.rollout(np.asarray(x0, np.float64), np.asarray(U, np.float64))
+    rollout = jitted_rollout(cfg, "float32", True)
+    return lambda x0, U: np.asarray(rollout(np.asarray(x0, np.float32), np.asarray(U, np.float32)))
+
+
+def _sample_entries(info, windows: dict, n: int, noise_seed: int, flow_steps: int, progress: bool):
+    """label -> {"states", "actions" (None for vanilla), "checkpoint", "variant"} per checkpoint (two entries for 'sa'); also the robot config."""
+    from tqdm import tqdm
+
+    from dynaflow_drake.flow.planner import load_planner
+
+    entries, cfg = {}, None
+    for name, i in tqdm(info.items(), desc="sampling", unit="checkpoint", disable=not progress):
+        planner = load_planner(i["path"], flow_steps=flow_steps, fixed_noise_seed=noise_seed, batch=n)
+        cfg = planner.cfg
+        states, actions = planner.plan_batch(windows["x0"], windows["cond"])
+        if planner.method == "sa":
+            rolled = _phi(cfg)(windows["x0"], actions)
+            entries[f"{name}-State"] = {"states": states, "actions": actions, "checkpoint": name, "variant": "predicted states"}
+            entries[f"{name}-Rollout"] = {"states": rolled, "actions": actions, "checkpoint": name, "variant": "Φ(x0, predicted actions)"}
+        else:
+            variant = "Φ(x0, predicted actions)" if planner.method == "dynaflow" else "predicted states"
+            entries[name] = {"states": states, "actions": actions, "checkpoint": name, "variant": variant}
+        del planner
+    return entries, cfg
+
+
+def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 256, seed: int = 0, windows_from: str = "held-out",
+             noise_seed: int | None = None, flow_steps: int = 1, solver: dict | None = None, sae_batch: int = 4096,
+             tracking: int = 4, allow_dataset_mismatch: bool = False, log_y: bool = False, progress: bool = True) -> dict:
+    """Run the benchmark and write the report into `out`; returns the results dict (also results.json)."""
+    import numpy as np
+    from tqdm import tqdm
+
+    from dynaflow_drake.data.dataset import dataset_hash, load_dataset
+    from dynaflow_drake.eval import report, sae as sae_mod, tracking as trk
+    from dynaflow_drake.eval.tre import tre, tre_by_group
+    from dynaflow_drake.flow.config import TrainConfig
+    from dynaflow_drake.machine import machine_info
+
+    noise_seed = seed if noise_seed is None else noise_seed
+    for key, value, low in (("--n", n, 1), ("--flow-steps", flow_steps, 1), ("--sae-batch", sae_batch, 1), ("--tracking", tracking, 0)):
+        if value < low:
+            raise UserInputError(f"{key}: expected >= {low}, got {value}")
+    if tracking > n:
+        raise UserInputError(f"--tracking: expected at most --n ({n}) plans, got {tracking}")
+    if not checkpoints:
+        raise UserInputError("--checkpoint: expected at least one NAME=PATH")
+    settings = sae_mod.solver_settings(**(solver or {}))
+    accepted = inspect.signature(sae_mod.solve_inverse_dynamics).parameters
+    solver_kwargs = {k: v for k, v in settings.items() if k in accepted and k != "batch"}  # the recorded settings are the ones used
+    timings, t0 = {}, time.perf_counter()
+
+    info = _checkpoint_info(checkpoints)
+    ds = load_dataset(dataset)
+    data_hash = dataset_hash(ds)
+    _check_consistent(info, data_hash, allow_dataset_mismatch)
+    train_config = TrainConfig.from_dict(next(iter(info.values()))["train_config"])
+    windows = _draw_windows(dataset, ds, train_config, n, seed, windows_from)
+    del ds
+    entries, cfg = _sample_entries(info, windows, n, noise_seed, flow_steps, progress)
+    entries = {DATA_LABEL: {"states": windows["X1"], "actions": windows.get("U"), "checkpoint": None, "variant": "reference windows"}, **entries}
+    timings["sampling"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    blocks, arrays, plot_samples = {}, {}, {}
+    for label, e in tqdm(entries.items(), desc="SAE", unit="entry", disable=not progress):
+        sae_values, groups = report.admissibility(cfg, windows["x0"], e["states"], batch=min(sae_batch, n * cfg.horizon), **solver_kwargs)
+        is_data = label == DATA_LABEL
+        tre_values = None if is_data else tre(windows["X1"], e["states"])
+        blocks[label] = {"checkpoint": e["checkpoint"], "variant": e["variant"],
+                         **report.entry_metrics(sae_values, groups, tre_values, None if is_data else tre_by_group(windows["X1"], e["states"]))}
+        arrays[f"{label}/sae"] = sae_values
+        arrays[f"{label}/states"] = np.asarray(e["states"], np.float32)
+        if e["actions"] is not None:
+            arrays[f"{label}/actions"] = np.asarray(e["actions"], np.float32)
+        if tre_values is not None:
+            arrays[f"{label}/tre"] = tre_values
+        plot_samples[label] = {"sae": sae_values, "tre": tre_values}
+    timings["sae_tre"] = time.perf_counter() - t
+
+    out = Path(out)
+    files = {"arrays": report.ARRAYS, "box_plot": report.BOX_PLOT}
+    if tracking:
+        t = time.perf_counter()
+        labels = list(entries)
+        plans = np.concatenate([entries[label]["states"][:tracking] for label in labels])
+        x0 = np.tile(windows["x0"][:tracking], (len(labels), 1))
+        result = trk.track(cfg, x0, plans, progress=progress, **solver_kwargs)
+        tracked = {label: {k: v[j * tracking:(j + 1) * tracking] for k, v in result.items()} for j, label in enumerate(labels)}
+        for label in labels:
+            blocks[label]["tracking"] = trk.survival_summary(tracked[label])
+            arrays[f"{label}/tracked_states"] = tracked[label]["states"]
+        trk.tracking_plot(cfg, {label: windows["x0"][:tracking] for label in labels}, tracked, out / trk.TRACKING)
+        files["tracking_plot"] = trk.TRACKING
+        timings["tracking"] = time.perf_counter() - t
+
+    arrays["x0"], arrays["reference"] = windows["x0"], windows["X1"]
+    report.save_arrays(out / report.ARRAYS, arrays)
+    report.box_plot(plot_samples, out / report.BOX_PLOT, log_y=log_y)
+    timings["total"] = time.perf_counter() - t0
+    results = {
+        "kind": "dynaflow_evaluation",
+        "protocol": {
+            "dataset": str(dataset), "dataset_hash": data_hash, "n_samples": n, "window_seed": seed, "noise_seed": noise_seed,
+            "flow_steps": flow_steps, "horizon": cfg.horizon, "split": next(iter(info.values()))["split"],
+            "phi_for_rollout_entries": PHI_RULE,
+            "windows": windows_from, "windows_rule": WINDOW_RULES[windows_from],
+            "checkpoint_selection": CHECKPOINT_RULE,
+            "checkpoints": info,
+            "allow_dataset_mismatch": allow_dataset_mismatch,
+            "sae": {"transitions": "all H per plan: x0 -> X[0], X[i] -> X[i+1]", "headline_norm": "L2 over the raw 37-d state",
+                    "by_group": "L2 norm of the same residual restricted to each group of dynaflow_drake.robot.state.GROUPS",
+                    "solver": {**settings, "box": [-1.0, 1.0], "batch": min(sae_batch, n * cfg.horizon)}},
+            "tre": "per plan: mean over H x 37 of the squared raw-state difference to the reference window (same x0, same fixed noise)",
+            "tracking": None if not tracking else {
+                "plans_per_entry": tracking, "windows": f"the first {tracking} of the n",
+                "rule": "u_i = ID(simulated state, plan state i), simulated with Φ's one-step f, chained from the simulated state",
+                "failure": {"min_height": cfg.fail_height_tracking, "min_up_z": cfg.fail_min_up_z}},
+            "files": files, "timings_s": timings, "machine": machine_info(),
+            "created_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        },
+        "entries": blocks,
+    }
+    report.write_results(out / report.RESULTS, results)
+    return results
