@@ -103,6 +103,8 @@ def test_wilson_interval_known_values():
     assert report.wilson(0, 10) == pytest.approx((0.0, 0.27753), abs=1e-5)
     assert report.wilson(5, 10) == pytest.approx((0.23659, 0.76341), abs=1e-5)
     assert report.wilson(10, 10) == pytest.approx((0.72247, 1.0), abs=1e-5)
+    for n in (10, 100, 256, 1000):  # the interval holds p exactly at the edges (the figure's error bars are >= 0)
+        assert report.wilson(n, n)[1] == 1.0 and report.wilson(0, n)[0] == 0.0
 
 
 def test_zero_force_survives_every_trial(tmp_path):

@@ -16,7 +16,8 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
     denom = 1 + z * z / n
     center = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, center - half), min(1.0, center + half)
+    # At k = 0 or k = n the bound is exactly 0 or 1; rounding must not put p outside its interval.
+    return (0.0 if k == 0 else max(0.0, center - half)), (1.0 if k == n else min(1.0, center + half))
 
 
 def summarize(records: list[dict], configs, trials: int) -> dict:
@@ -27,20 +28,23 @@ def summarize(records: list[dict], configs, trials: int) -> dict:
         k = sum(r["survived"] for r in rs)
         lo, hi = wilson(k, len(rs))
         falls = [r["fall_time"] for r in rs if not r["survived"] and r["fall_time"] is not None]
+        dist = [r["distance"] for r in rs if r.get("distance") is not None]
         rows.append({"method": c.method, "cell": c.cell, "actions_per_plan": c.actions_per_plan, "flow_steps": c.flow_steps,
                      "checkpoint": c.checkpoint, "trials": len(rs), "survived": k,
                      "survival_rate": k / len(rs) if rs else None, "ci95": [lo, hi],
-                     "mean_fall_time": sum(falls) / len(falls) if falls else None})
+                     "mean_fall_time": sum(falls) / len(falls) if falls else None,
+                     "mean_distance": sum(dist) / len(dist) if dist else None})
     return {"trials_per_config": trials, "configs": rows}
 
 
 def table(summary: dict) -> str:
-    """The summary as a fixed-width text table."""
-    lines = [f"{'method':<10} {'cell':<12} {'survived':>10} {'rate':>7}  95% CI"]
+    """The summary as a fixed-width text table (distance: mean forward distance of the trials, m)."""
+    lines = [f"{'method':<10} {'cell':<12} {'survived':>10} {'rate':>7}  {'95% CI':<16} {'distance':>8}"]
     for r in summary["configs"]:
         rate = "-" if r["survival_rate"] is None else f"{r['survival_rate']:.3f}"
-        lines.append(f"{r['method']:<10} {r['cell']:<12} {r['survived']:>4}/{r['trials']:<5} {rate:>7}  "
-                     f"[{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]")
+        ci = f"[{r['ci95'][0]:.3f}, {r['ci95'][1]:.3f}]"
+        dist = "-" if r.get("mean_distance") is None else f"{r['mean_distance']:.2f}"
+        lines.append(f"{r['method']:<10} {r['cell']:<12} {r['survived']:>4}/{r['trials']:<5} {rate:>7}  {ci:<16} {dist:>8}")
     return "\n".join(lines)
 
 

@@ -125,4 +125,5 @@ def _run_trial(task) -> dict:
     cell = Config(**config).cell
     return {"method": config["method"], "cell": cell, "trial": i, "config": config, "seed": seed, "push": push,
             "survived": s["survived"], "fall_time": s["fall_time"], "base_height_min": s["base_height_min"],
+            "distance": s["distance"],
             "wall_s": result.wall_s}

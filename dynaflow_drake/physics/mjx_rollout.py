@@ -17,7 +17,7 @@ from dynaflow_drake.physics.mjx_import import mjx
 
 from dynaflow_drake.jax_setup import enable_compilation_cache
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.physics.model import load_model
+from dynaflow_drake.physics.model import body_id, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
@@ -48,11 +48,16 @@ class MjxPhysics:
             self.model = mjx.put_model(self.mj_model, impl="jax")
             self._data0 = mjx.make_data(self.model)
 
-    def step(self, x, u):
-        """One control step: x (37,), u (12,) -> next state (37,)."""
+    def step(self, x, u, trunk_force=None):
+        """One control step: x (37,), u (12,) -> next state (37,).
+
+        trunk_force (3,), optional: a world-frame force on the trunk's centre of mass held over the step
+        (xfrc_applied, the field MujocoGo1Plant's applied_wrench input sets); None leaves the graph as Φ's."""
         with jax.default_matmul_precision("highest"):
             d = self._data0.replace(qpos=x[: S.NQ], qvel=x[S.NQ :])
             d = d.replace(ctrl=self.cfg.action_to_target(u, xp=jnp))
+            if trunk_force is not None:
+                d = d.replace(xfrc_applied=d.xfrc_applied.at[body_id(self.mj_model, "trunk"), :3].set(trunk_force))
             d = _substeps(self.model, d, self.cfg.substeps)
             return jnp.concatenate([d.qpos, d.qvel])
 
