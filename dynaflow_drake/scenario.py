@@ -33,11 +33,23 @@ class Observation:
 
 
 @dc.dataclass
+class InitialState:
+    """The initial state `states[trajectory, step]` of a dataset file, with the base lifted so that no foot is
+    below the floor (data.start_state)."""
+
+    dataset: str = ""
+    trajectory: int = 0
+    step: int = 0
+
+
+@dc.dataclass
 class MujocoGo1:
-    """The simulated Go1 (MuJoCo C plant). Relative paths: current directory first, then the repo root."""
+    """The simulated Go1 (MuJoCo C plant). It starts at `keyframe`, or at `initial_state` if given.
+    Relative paths: current directory first, then the repo root."""
 
     model: str = "models/go1/scene.xml"
     keyframe: str = "home"
+    initial_state: typing.Optional[InitialState] = None
     observation: Observation = dc.field(default_factory=Observation)
 
 
@@ -406,6 +418,9 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
     if isinstance(scenario.robot, Go1Hardware) and not HARDWARE_AVAILABLE:
         raise UserInputError(f"{source}: robot: !Go1Hardware needs the hardware station (dynaflow_drake.hardware), which is not installed")
     if isinstance(scenario.robot, MujocoGo1):
+        init = scenario.robot.initial_state
+        if init is not None:
+            need(bool(init.dataset), "robot.initial_state.dataset", "a dataset file (.npz or chunk folder)", init.dataset)
         obs = scenario.robot.observation
         need(obs.latency_ticks >= 0, "robot.observation.latency_ticks", ">= 0", obs.latency_ticks)
         for group, std in obs.noise_std.items():

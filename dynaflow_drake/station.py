@@ -61,10 +61,22 @@ class BuiltDiagram:
         return self.station.HasOutputPort("true_state")
 
 
-def make_station(robot, cfg: Go1Config, seed: int = 0) -> Diagram:
-    """The station of a scenario's `robot:` entry (sim: MuJoCo plant; hardware: the Go1 over UDP)."""
+def initial_state(robot, cfg: Go1Config) -> np.ndarray:
+    """The run's initial state: the robot's `initial_state` dataset entry (lifted above the floor), else the keyframe."""
+    init = getattr(robot, "initial_state", None)
+    if init is None:
+        return keyframe_state(cfg)
+    from dynaflow_drake.data.start_state import dataset_state
+
+    path = sc.resolve_path(init.dataset, "robot.initial_state.dataset", "dataset")
+    return dataset_state(path, init.trajectory, init.step, cfg, key="robot.initial_state")
+
+
+def make_station(robot, cfg: Go1Config, seed: int = 0, x0: np.ndarray | None = None) -> Diagram:
+    """The station of a scenario's `robot:` entry (sim: MuJoCo plant starting at x0, default the keyframe;
+    hardware: the Go1 over UDP)."""
     if isinstance(robot, sc.MujocoGo1):
-        return _make_sim_station(robot, cfg, seed)
+        return _make_sim_station(robot, cfg, seed, keyframe_state(cfg) if x0 is None else x0)
     if isinstance(robot, sc.Go1Hardware) and sc.HARDWARE_AVAILABLE:
         from dynaflow_drake.hardware.station import make_hardware_station
 
@@ -72,9 +84,9 @@ def make_station(robot, cfg: Go1Config, seed: int = 0) -> Diagram:
     raise UserInputError(f"robot: no station for !{type(robot).__name__}")
 
 
-def _make_sim_station(robot: sc.MujocoGo1, cfg: Go1Config, seed: int) -> Diagram:
+def _make_sim_station(robot: sc.MujocoGo1, cfg: Go1Config, seed: int, x0: np.ndarray) -> Diagram:
     b = DiagramBuilder()
-    plant = b.AddNamedSystem("go1_mujoco", MujocoGo1Plant(cfg))
+    plant = b.AddNamedSystem("go1_mujoco", MujocoGo1Plant(cfg, initial_state=x0))
     b.ExportInput(plant.GetInputPort("action"), "action")
     b.ExportInput(plant.GetInputPort("applied_wrench"), "applied_wrench")
     obs = robot.observation
@@ -82,7 +94,7 @@ def _make_sim_station(robot: sc.MujocoGo1, cfg: Go1Config, seed: int) -> Diagram
     for group, std in obs.noise_std.items():
         noise[S.GROUPS[group]] = std
     if obs.latency_ticks or noise.any():
-        observer = b.AddNamedSystem("observer", StateObserver(obs.latency_ticks, noise, seed, cfg.control_dt, keyframe_state(cfg)))
+        observer = b.AddNamedSystem("observer", StateObserver(obs.latency_ticks, noise, seed, cfg.control_dt, x0))
         b.Connect(plant.GetOutputPort("state"), observer.get_input_port())
         b.ExportOutput(observer.get_output_port(), "state_estimated")
     else:
@@ -143,14 +155,14 @@ def build_diagram(scenario: sc.Scenario, planner=None, meshcat: Meshcat | None =
                   structure_only: bool = False, progress: bool = True) -> BuiltDiagram:
     """The whole diagram of a scenario. `planner`: any object of the planner contract (default: loaded from
     the scenario's checkpoint). `meshcat`: draw and record into it. `structure_only`: no planner is loaded or
-    called (for pictures of the diagram)."""
+    called, and the initial state is the keyframe (for pictures of the diagram)."""
     t0 = time.perf_counter()
     cfg = sc.robot_config(scenario)
     sc.validate(scenario, cfg=cfg)
-    x0 = keyframe_state(cfg)
+    x0 = keyframe_state(cfg) if structure_only else initial_state(scenario.robot, cfg)
     segments = command_segments(scenario)
     b = DiagramBuilder()
-    station = b.AddNamedSystem("station", make_station(scenario.robot, cfg, scenario.random_seed))
+    station = b.AddNamedSystem("station", make_station(scenario.robot, cfg, scenario.random_seed, x0))
     commands = b.AddNamedSystem("commands", CommandSchedule(segments))
     built = dict(planner_system=None, planner=None, checkpoint=None, chain=None)
     controller = scenario.controller

@@ -1,6 +1,7 @@
 """Stations and diagrams from scenarios, with stub planners of the planner contract (no checkpoint needed)."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -94,6 +95,9 @@ def test_each_shipped_scenario_builds(path):
     assert structure.diagram.GetSystems()
     if scenario.controller.__class__ is sc.OpenLoopChain:
         scenario = sc.load_scenario(path, overrides=["controller.num_actions=40", "duration=0.8"])
+    init = scenario.robot.initial_state
+    if init is not None and not (Path(init.dataset).exists() or (REPO_ROOT / init.dataset).exists()):
+        pytest.skip(f"{init.dataset} is made by the user (docs/mocap.md); tests/test_gallop_scenario.py covers it")
     built = build_diagram(scenario, planner=RolloutPlanner(), progress=False)
     names = {s.get_name() for s in built.diagram.GetSystems()}
     assert {"station", "commands", "logger"} <= names

@@ -1,4 +1,4 @@
-"""CLI: `dynaflow mocap retarget | poses | info | replay` (retargeted motion capture as a state-only dataset).
+"""CLI: `dynaflow mocap retarget | poses | info | compare | replay` (retargeted motion capture as a state-only dataset).
 
 The `add_*_arguments` / `run_*` pairs are public so another command group (e.g. `dynaflow data`)
 can expose the same subcommands.
@@ -18,6 +18,7 @@ def register(subparsers, bench) -> None:
     add_retarget_arguments(actions.add_parser("retarget", help="retarget a marker file (27 markers, 60 Hz, Y-up) to a state-only dataset"))
     add_poses_arguments(actions.add_parser("poses", help="a motion_imitation pose file (root, quaternion, 12 joints) to a state-only dataset"))
     add_info_arguments(actions.add_parser("info", help="SAE under Φ, foot penetration, pitch oscillation and contact sequence of a dataset"))
+    add_compare_arguments(actions.add_parser("compare", help="penetration, pitch and contacts of several datasets side by side, one PNG"))
     add_replay_arguments(actions.add_parser("replay", help="self-contained meshcat HTML replay of a dataset trajectory"))
 
 
@@ -114,6 +115,35 @@ def format_summary(s: dict, path: str) -> str:
                      f"over {sae['n_transitions']} transitions; mean per group: "
                      + ", ".join(f"{g} {v:.3f}" for g, v in sae.get("group_mean", {}).items()))
     return "\n".join(lines)
+
+
+def add_compare_arguments(p) -> None:
+    p.add_argument("paths", type=Path, nargs="+", help="datasets (.npz or chunk directory; trajectory 0 of each), e.g. the clip, then rollouts from its x0")
+    p.add_argument("--labels", nargs="+", help="one label per dataset (default: the file names)")
+    p.add_argument("--end", type=int, help="only frames [0, END) of each (e.g. those before a fall)")
+    p.add_argument("--plot", type=Path, help="write a PNG of lowest foot clearance, pitch and contacts of all of them")
+    p.add_argument("--json", action="store_true", help="print one JSON object {label: summary}")
+    p.add_argument("--no-check-model", action="store_true", help="load data made for another model or conventions")
+    p.set_defaults(func=run_compare)
+
+
+def run_compare(args) -> int:
+    from dynaflow_drake.data.dataset import load_dataset
+    from dynaflow_drake.data.mocap_compare import compare, plot_comparison
+    from dynaflow_drake.errors import UserInputError
+    from dynaflow_drake.robot.config import GO1
+
+    labels = args.labels or [p.stem for p in args.paths]
+    if len(labels) != len(args.paths) or len(set(labels)) != len(labels):
+        raise UserInputError(f"--labels: expected {len(args.paths)} distinct labels (one per dataset), got {labels}")
+    if args.end is not None and args.end < 2:
+        raise UserInputError(f"--end: expected at least 2 frames, got {args.end}")
+    states = {label: load_dataset(p, GO1, check_model=not args.no_check_model).states[0, :args.end] for label, p in zip(labels, args.paths)}
+    summaries, ser = compare(GO1, states)
+    if args.plot:
+        plot_comparison(ser, args.plot)
+    print(json.dumps(summaries) if args.json else "\n".join(format_summary(s, label) for label, s in summaries.items()))
+    return 0
 
 
 def add_replay_arguments(p) -> None:

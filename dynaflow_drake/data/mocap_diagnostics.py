@@ -9,7 +9,6 @@ A foot is in contact when its clearance is below CONTACT_CLEARANCE. Pitch is rob
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import mujoco
@@ -18,7 +17,7 @@ from matplotlib.figure import Figure
 
 from dynaflow_drake.data.dataset import Dataset
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_bytes_atomic
+from dynaflow_drake.io import png_bytes, write_bytes_atomic
 from dynaflow_drake.physics.model import foot_geom_ids, load_model
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
@@ -147,9 +146,7 @@ def plot_diagnostics(ser: dict[str, np.ndarray], path, title: str = "") -> None:
     ax[-1].set_xlabel("time (s)")
     if title:
         fig.suptitle(title)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=PLOT_DPI)
-    write_bytes_atomic(Path(path), buf.getvalue())
+    write_bytes_atomic(Path(path), png_bytes(fig, dpi=PLOT_DPI))
 
 
 def replay_html(cfg: Go1Config, states: np.ndarray, dt: float | None = None, host: str = "localhost") -> str:

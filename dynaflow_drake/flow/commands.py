@@ -9,7 +9,7 @@ from pathlib import Path
 def register(subparsers, bench) -> None:
     train = subparsers.add_parser("train", help="train DynaFlow (or a baseline) on a dataset")
     train.add_argument("--dataset", type=Path, required=True)
-    train.add_argument("--config", default="default", help="preset ('default', 'small') or a YAML/JSON file")
+    train.add_argument("--config", default="default", help="preset ('default', 'small', 'gallop') or a YAML/JSON file")
     train.add_argument("--method", choices=("dynaflow", "vanilla", "sa"), help="overrides the config's method")
     train.add_argument("--steps", type=int, help="overrides the config's number of steps")
     train.add_argument("--batch-size", type=int, help="overrides the config's global batch size")

@@ -75,10 +75,13 @@ class TrainConfig:
 
     @classmethod
     def load(cls, spec: str) -> "TrainConfig":
-        """A preset ('default', 'small') or a YAML/JSON file path."""
+        """A preset ('default', 'small', 'gallop') or a YAML/JSON file path."""
         presets = {
             "default": {},
             "small": {"model": "small", "batch_size": 64, "steps": 2000, "log_every": 20, "checkpoint_every": 250},
+            # one retargeted clip (docs/mocap.md): no trajectory to hold out; a CPU-sized run
+            "gallop": {"model": "small", "batch_size": 64, "steps": 3500, "learning_rate": 5e-4, "held_out_fraction": 0.0,
+                       "log_every": 20, "checkpoint_every": 250},
         }
         if spec in presets:
             return cls.from_dict(presets[spec], source=f"preset {spec}")

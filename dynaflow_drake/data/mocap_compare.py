@@ -1,0 +1,46 @@
+"""Before vs after: the diagnostics of several state trajectories (e.g. a retargeted clip and DynaFlow's feasible
+rollouts from its first state) side by side, and one PNG of their lowest foot clearance, pitch and contacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from dynaflow_drake.data.mocap_diagnostics import PLOT_DPI, series, summarize
+from dynaflow_drake.io import png_bytes, write_bytes_atomic
+from dynaflow_drake.robot.config import LEGS, Go1Config
+
+
+def compare(cfg: Go1Config, trajectories: dict[str, np.ndarray]) -> tuple[dict, dict]:
+    """({label: summary}, {label: series}) of each (T, 37) state trajectory (no SAE)."""
+    ser = {label: series(cfg, np.asarray(x, dtype=np.float64)) for label, x in trajectories.items()}
+    return {label: summarize(s) for label, s in ser.items()}, ser
+
+
+def plot_comparison(ser: dict[str, dict], path, title: str = "") -> None:
+    """PNG (atomic write): lowest foot clearance with penetration below 0, pitch, and each trajectory's contacts."""
+    fig = Figure(figsize=(9, 4 + 1.2 * len(ser)), constrained_layout=True)
+    ax = fig.subplots(2 + len(ser), 1, sharex=True, height_ratios=[2, 2] + [1] * len(ser))
+    for label, s in ser.items():
+        ax[0].plot(s["time"], 100 * s["clearance"].min(axis=1), lw=1, label=label)
+        ax[1].plot(s["time"], s["pitch_deg"], lw=1, label=f"{label} (p2p {np.ptp(s['pitch_deg']):.1f}°)")
+    ax[0].axhspan(ax[0].get_ylim()[0], 0, color="tab:red", alpha=0.15, label="in the floor")
+    ax[0].axhline(0, color="black", lw=0.8)
+    ax[0].set_ylabel("lowest foot clearance (cm)")
+    ax[1].set_ylabel("pitch (deg, + nose down)")
+    for a in ax[:2]:
+        a.legend(loc="upper right", fontsize="small")
+    for a, (label, s) in zip(ax[2:], ser.items()):
+        t = s["time"]
+        dt = t[1] - t[0] if len(t) > 1 else 1.0
+        for i in range(len(LEGS)):
+            a.broken_barh([(x, dt) for x in t[s["contacts"][:, i]]], (i - 0.4, 0.8), color="black")
+        a.set_yticks(range(len(LEGS)), LEGS, fontsize="small")
+        a.invert_yaxis()
+        a.set_ylabel(label, fontsize="small")
+    ax[-1].set_xlabel("time (s)")
+    if title:
+        fig.suptitle(title)
+    write_bytes_atomic(Path(path), png_bytes(fig, dpi=PLOT_DPI))
