@@ -79,7 +79,9 @@ def test_dynaflow_actions_and_trace_match_drake_with_latency():
     for b in range(3):
         X, U, s = _drake_trial(scenario, config, pushes[b], seeds[b], planner)
         assert s["survived"] and not U[0].any() and not r.actions[b, 0].any()  # latency 1: tick 0 holds
-        assert np.abs(U[:10] - r.actions[b, :10]).max() < 1e-4  # same noise, conditioning, plan indexing
+        # Same noise, conditioning and plan indexing: what is left is MJX float32 vs MuJoCo C float64 state drift
+        # fed through the network (measured 1.7e-4 with the shipped model); a plan off by one tick differs by ~1e-1.
+        assert np.abs(U[:10] - r.actions[b, :10]).max() < 1e-3
         assert np.abs(X[:, 2] - r.states[b, :, 2]).max() < 1e-3
 
 
