@@ -8,18 +8,23 @@ base position perturbed.
 import numpy as np
 import pytest
 
+from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.report import admissibility
+from dynaflow_drake.eval.sae import solve_inverse_dynamics
 from dynaflow_drake.eval.tracking import batched_step
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 
 N_TRAJ, STEPS = 3, 16
-SIGMAS = (0.0, 0.1, 0.3, 1.0)  # norm of the perturbation added to each next state (above the solver's floor)
-BASE_SIGMA = 0.3  # norm of a base-position-only perturbation
-# The solver's floor on feasible data (measured median 0.039, step size median 1.57): the one-step map jumps
-# where a foot contact switches within the step, and projected Adam stalls there (eval/sae.py docstring).
-SAE_FLOOR_MEDIAN = 0.1
-SAE_FLOOR_RELATIVE = 0.05  # median SAE / median |x_next - x|
+SIGMAS = (0.0, 1e-3, 1e-2, 1e-1, 1.0)  # norm of the perturbation added to each next state
+BASE_SIGMA = 5e-2  # norm of a base-position-only perturbation
+# What "≈ 0" means: MJX float32 at the true action vs the float64 MuJoCo C data is median 7e-5, max
+# 2.5e-4 here; measured SAE (f re-evaluated at ID, as the report does) median 8e-5.
+SAE_PRECISION = 1e-3
+# A foot at the edge of contact makes f jump in u, which can trap the solver on the wrong side:
+# measured 2 of these 48 (SAE 0.012 and 0.026), see eval/sae.py.
+FEASIBLE_SHARE = 0.9
+STALL_MAX = 0.1
 
 
 @pytest.fixture(scope="module")
@@ -54,28 +59,26 @@ def solved(cfg, transitions):
 
 def test_data_transitions_are_feasible_under_phi(cfg, transitions, solved):
     x, u, x_next = transitions
-    # The true actions reach the data's next states (same batch shape as the solver's check: one compile):
-    # the floor above is the solver's, not the data's.
+    # The true actions reach the data's next states (same batch shape as the solver's check: one compile).
     reps = len(solved["x"]) // len(x)
     reached = np.asarray(batched_step(cfg)(np.tile(x, (reps, 1)).astype(np.float32), np.tile(u, (reps, 1)).astype(np.float32)))[: len(x)]
-    assert np.linalg.norm(reached - x_next, axis=1).max() < 1e-3
+    assert np.linalg.norm(reached - x_next, axis=1).max() < SAE_PRECISION
 
 
-def test_sae_of_feasible_transitions_is_at_the_solver_floor(transitions, solved):
-    x, _, x_next = transitions
+def test_sae_of_feasible_transitions_is_near_zero(solved):
     sae0 = solved["levels"][0]
-    step_size = np.linalg.norm(x_next - x, axis=1)
-    msg = f"median SAE {np.median(sae0):.3g} on feasible data (step size median {np.median(step_size):.3g})"
-    assert np.median(sae0) < SAE_FLOOR_MEDIAN, msg
-    assert np.median(sae0) < SAE_FLOOR_RELATIVE * np.median(step_size), msg
+    assert np.median(sae0) < SAE_PRECISION / 4, f"median SAE {np.median(sae0):.3g} on feasible data"
+    assert np.mean(sae0 < SAE_PRECISION) >= FEASIBLE_SHARE, np.sort(sae0)[-5:]
+    assert sae0.max() < STALL_MAX, np.sort(sae0)[-5:]
 
 
 def test_sae_grows_monotonically_with_state_perturbation(solved):
-    # Medians: a transition whose contact switches inside the step can trap the solver at any level.
     medians = [float(np.median(v)) for v in solved["levels"][: len(SIGMAS)]]
     assert all(b > a for a, b in zip(medians, medians[1:])), medians
-    # A 37-d perturbation is mostly outside the 12-d reachable set: most of it must show.
-    assert medians[-1] - medians[0] > 0.5 * SIGMAS[-1], medians
+    # At most the perturbation (the true action is a candidate), and most of it: a random 37-d direction
+    # lies mostly outside the 12-d set of reachable next states (sqrt(25/37) = 0.82 of it on average).
+    for s, med in zip(SIGMAS[1:], medians[1:]):
+        assert 0.5 * s < med <= s + SAE_PRECISION, (s, medians)
 
 
 def test_group_breakdown_splits_the_residual_and_locates_the_perturbation(solved):
@@ -86,3 +89,9 @@ def test_group_breakdown_splits_the_residual_and_locates_the_perturbation(solved
     increase = {g: float(np.median(base_only[g]) - np.median(clean[g])) for g in groups}
     assert 0.5 * BASE_SIGMA < increase["base_position"] <= 1.1 * BASE_SIGMA, increase
     assert max(v for g, v in increase.items() if g != "base_position") < 0.5 * increase["base_position"], increase
+
+
+@pytest.mark.parametrize("bad", [{"iterations": 0}, {"tol": -1.0}, {"damping": 0.0}, {"batch": 0}, {"restarts": -1}])
+def test_solver_rejects_bad_settings(cfg, home, bad):
+    with pytest.raises(UserInputError, match="inverse dynamics settings"):
+        solve_inverse_dynamics(cfg, home, home, **bad)

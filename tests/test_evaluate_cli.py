@@ -92,7 +92,7 @@ def test_protocol_records_checkpoints_seeds_and_solver(evaluated, dataset, check
         c = p["checkpoints"][name]
         assert c["path"] == str(path) and c["step"] == 2 and c["param_count"] > 0 and c["complete"]
     solver = p["sae"]["solver"]
-    assert solver["iterations"] >= 1 and solver["lr"] > 0 and solver["tol"] >= 0 and solver["box"] == [-1.0, 1.0]
+    assert solver["iterations"] >= 1 and solver["damping"] > 0 and solver["tol"] >= 0 and solver["box"] == [-1.0, 1.0]
     assert p["tracking"]["failure"] == {"min_height": 0.2, "min_up_z": 0.5}
 
 

@@ -94,7 +94,7 @@ def mocap_diagnostics(ds: Dataset, cfg: Go1Config | None = None, trajectory: int
                       solver: dict | None = None, progress: bool = True) -> tuple[dict, dict]:
     """Diagnostics of one trajectory of ds: (summary dict, per-frame series incl. 'sae' and 'sae_groups' when computed).
 
-    `solver` overrides dynaflow_drake.eval.sae's settings (iterations, lr, tol, restarts, seed, ...).
+    `solver` overrides dynaflow_drake.eval.sae's settings (iterations, tol, damping, restarts, seed, ...).
     """
     cfg = cfg or Go1Config.from_dict(ds.meta["conventions"])
     if not 0 <= trajectory < ds.n_trajectories:
@@ -106,7 +106,7 @@ def mocap_diagnostics(ds: Dataset, cfg: Go1Config | None = None, trajectory: int
     from dynaflow_drake.eval.sae import solve_inverse_dynamics, solver_settings
 
     settings = solver_settings(**(solver or {}))
-    kwargs = {k: settings[k] for k in ("iterations", "lr", "tol", "precision", "restarts", "seed", "candidates")}
+    kwargs = {k: settings[k] for k in ("iterations", "tol", "damping", "precision", "restarts", "seed", "candidates")}
     u, ser["sae"] = solve_inverse_dynamics(cfg, states[:-1], states[1:], progress=progress, **kwargs)
     ser["sae_groups"] = sae_groups(cfg, states, u)
     return summarize(ser, ser["sae"], settings), ser

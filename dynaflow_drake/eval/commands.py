@@ -38,7 +38,7 @@ def register(subparsers, bench) -> None:
     ev.add_argument("--noise-seed", type=int, help="seed of the fixed initial Gaussian sample shared by all methods (default: --seed)")
     ev.add_argument("--flow-steps", type=int, default=1, help="Euler steps of the flow ODE")
     ev.add_argument("--sae-iterations", type=int, help="inverse-dynamics iteration budget (default: dynaflow_drake.eval.sae.ITERATIONS)")
-    ev.add_argument("--sae-lr", type=float, help="inverse-dynamics learning rate (default: dynaflow_drake.eval.sae.LR)")
+    ev.add_argument("--sae-damping", type=float, help="inverse-dynamics initial Levenberg-Marquardt damping (default: dynaflow_drake.eval.sae.DAMPING)")
     ev.add_argument("--sae-tol", type=float, help="inverse-dynamics projected-gradient tolerance (default: dynaflow_drake.eval.sae.TOL)")
     ev.add_argument("--sae-batch", type=int, default=4096,
                     help="inverse-dynamics rows (transition x start) solved together; the default covers n*H = 256*16 per start")
@@ -64,7 +64,7 @@ def parse_checkpoints(specs: list[str]) -> dict[str, Path]:
 
 
 def _evaluate(args) -> int:
-    solver = {k: v for k, v in (("iterations", args.sae_iterations), ("lr", args.sae_lr), ("tol", args.sae_tol)) if v is not None}
+    solver = {k: v for k, v in (("iterations", args.sae_iterations), ("damping", args.sae_damping), ("tol", args.sae_tol)) if v is not None}
     results = evaluate(args.dataset, parse_checkpoints(args.checkpoint), args.out, n=args.n, seed=args.seed,
                        windows_from=args.windows, noise_seed=args.noise_seed, flow_steps=args.flow_steps, solver=solver,
                        sae_batch=args.sae_batch, tracking=args.tracking, allow_dataset_mismatch=args.allow_dataset_mismatch,

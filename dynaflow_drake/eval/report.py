@@ -44,10 +44,12 @@ def admissibility(cfg, x0, states, batch: int, **solver_kwargs) -> tuple[np.ndar
     n, H = states.shape[:2]
     prev = np.concatenate([np.asarray(x0)[:, None], states[:, :-1]], axis=1).reshape(-1, S.STATE_DIM)
     nxt = states.reshape(-1, S.STATE_DIM)
-    u, sae = solve_inverse_dynamics(cfg, prev, nxt, batch=batch, **solver_kwargs)
+    u, _ = solve_inverse_dynamics(cfg, prev, nxt, batch=batch, **solver_kwargs)
+    # SAE and its groups from one evaluation of f at ID (the solver's own residual differs by float32 rounding).
     reached = np.asarray(batched_step(cfg, solver_kwargs.get("precision", "float32"))(prev, u))
     residual = (nxt - reached).reshape(n, H, S.STATE_DIM)
-    return sae.reshape(n, H), {g: np.linalg.norm(residual[..., sl], axis=-1) for g, sl in S.GROUPS.items()}
+    sae = np.linalg.norm(residual, axis=-1)
+    return sae, {g: np.linalg.norm(residual[..., sl], axis=-1) for g, sl in S.GROUPS.items()}
 
 
 def entry_metrics(sae_values, sae_groups: dict, tre_values=None, tre_groups: dict | None = None) -> dict:
