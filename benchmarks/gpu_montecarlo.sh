@@ -2,7 +2,15 @@
 # Push-recovery Monte Carlo with the batched backend (one GPU, or small on a CPU with TRIALS=N).
 #   cell: one cell alone, the timing figure (DynaFlow, 5 actions per plan, 1 flow step; the spec's 1000 trials)
 #   grid: the shipped spec's whole grid, both methods, into its own folder (stopped after TIMEOUT s)
-# Usage from the repository root (on the GPU machine: wheels installed, PYTHONPATH set):
+# Usage from the repository root (on the GPU machine: wheels installed, PYTHONPATH set). The scenario layer
+# needs pydrake: carry the drake cp312 wheel with the mujoco ones (mujoco-mjx repacked without its test_data
+# keeps them under the 64 MiB carry) and the Debian packages libglib2.0-0, libx11-6, libsm6, libxt6, libice6,
+# libxext6, libxrender1, libgl1, libglx0, libglvnd0, libxcb1, libxau6, libxdmcp6, libbsd0, libmd0; there:
+#   for f in .debs/*.deb; do dpkg -x $f /tmp/debroot; done
+#   for l in /tmp/debroot/usr/lib/x86_64-linux-gnu/*.so.*; do ldconfig -p | grep -q "$(basename $l)" || ln -sf $l /tmp/extralib/; done
+#   export LD_LIBRARY_PATH=/tmp/extralib
+# (Measured that way on an H100 before the 41 MB default checkpoint was committed; with it in the tree the
+# drake wheel, 42 MB, no longer fits the 64 MiB a device call carries: strip pydrake to what the scenario needs.)
 #   bash benchmarks/gpu_montecarlo.sh cell|grid [TIMEOUT_S]      # writes $MC/{cell,grid}/, $MC/times.txt
 set -uo pipefail
 MC=${MC:-/tmp/mc}

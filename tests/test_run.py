@@ -12,7 +12,7 @@ from dynaflow_drake.robot.config import REPO_ROOT
 from dynaflow_drake.scenario import load_scenario
 
 SCENARIOS = REPO_ROOT / "scenarios"
-CHECKPOINT = REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1"
+CHECKPOINT = REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1_default"  # the main job's
 SUMMARY_KEYS = {"survived", "duration", "distance", "lateral_deviation", "mean_forward_speed", "commanded_forward_speed",
                 "realtime_factor", "planner_latency_ms_p50", "planner_latency_ms_p95"}
 

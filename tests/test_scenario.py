@@ -58,7 +58,7 @@ def test_set_overrides_keep_the_rest_and_go_through_tagged_fields(tmp_path):
                                           "duration=1.5", "robot.observation.latency_ticks=1"])
     assert isinstance(s.controller, sc.DynaFlow)
     assert (s.controller.planner.flow_steps, s.controller.latency_ticks, s.duration) == (4, 2, 1.5)
-    assert s.controller.actions_per_plan == 5 and s.controller.planner.checkpoint.endswith("dynaflow_go1")
+    assert s.controller.actions_per_plan == 5 and s.controller.planner.checkpoint.endswith("dynaflow_go1_default")
     assert s.robot.observation.latency_ticks == 1
     s = sc.load_scenario(base, overrides=["controller=!HoldPose {}"], scenario_text="{duration: 2, random_seed: 7}")
     assert isinstance(s.controller, sc.HoldPose) and (s.duration, s.random_seed) == (2.0, 7)
