@@ -20,7 +20,7 @@ from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import DiTConfig, count_params
 from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.flow.planner import load_planner
-from dynaflow_drake.flow.train import NonFiniteError, Trainer, run_loop
+from dynaflow_drake.flow.train import NonFiniteError, Trainer, run_loop, train
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 
@@ -103,6 +103,26 @@ def test_resume_continues_step_count_and_loss(arrays, trained, tmp_path):
     np.testing.assert_allclose([r["loss"] for r in rows], [r["loss"] for r in ref], rtol=1e-5)
     for x, y in zip(jax.tree_util.tree_leaves(resumed.state["params"]), jax.tree_util.tree_leaves(full_trainer.state["params"])):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-7)
+
+
+def test_init_from_starts_at_the_checkpoints_ema_weights_and_step(arrays, trained, tmp_path):
+    source = load_checkpoint(trained[1])
+    config = TrainConfig.from_dict({**TINY, "steps": 6})
+    warm = Trainer.create(config, arrays, normalizers=(trained[0].model.state_norm, trained[0].model.cond_norm))
+    warm.warm_start(source)
+    assert warm.step == 4 and int(warm.state["opt_state"][1][0].count) == 0  # a fresh Adam state
+    for x, y in zip(jax.tree_util.tree_leaves(warm.state["params"]), jax.tree_util.tree_leaves(source.ema_params)):
+        assert np.array_equal(np.asarray(x), np.asarray(y))
+    run_loop(warm, tmp_path, "synthetic", progress=False)
+    meta = load_checkpoint(tmp_path).meta
+    assert meta["step"] == 6 and meta["init_from"]["step"] == 4 and meta["init_from"]["path"] == str(trained[1])
+    assert [json.loads(line)["step"] for line in (tmp_path / "metrics.jsonl").read_text().splitlines()] == [6]
+
+    wider = Trainer.create(TrainConfig.from_dict({**TINY, "model": {**config.to_dict()["model"], "d_model": 64}}), arrays)
+    with pytest.raises(UserInputError, match="--init-from a checkpoint with another model"):
+        wider.warm_start(source)
+    with pytest.raises(UserInputError, match="pass one of them"):
+        train(tmp_path / "no_dataset.npz", config, tmp_path / "new", resume=True, init_from=trained[1])
 
 
 def test_corrupted_or_mismatched_checkpoints_are_refused(trained, tmp_path):

@@ -16,6 +16,8 @@ def register(subparsers, bench) -> None:
     train.add_argument("--out", type=Path, required=True)
     train.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
     train.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this much wall time")
+    train.add_argument("--init-from", type=Path, metavar="CHECKPOINT",
+                       help="start from a checkpoint's EMA weights, normalizers and step (fresh optimizer), e.g. a shipped one")
     train.add_argument("--distributed", action="store_true", help="multi-host: call jax.distributed.initialize() first (env-configured)")
     train.set_defaults(func=_train)
 
@@ -57,7 +59,7 @@ def _train(args) -> int:
     config = dataclasses.replace(config, **overrides)
     try:
         max_seconds = None if args.max_minutes is None else 60 * args.max_minutes
-        last = train(args.dataset, config, args.out, resume=args.resume, max_seconds=max_seconds)
+        last = train(args.dataset, config, args.out, resume=args.resume, max_seconds=max_seconds, init_from=args.init_from)
     except NonFiniteError as e:
         print(f"dynaflow train: stopped: {e}")
         return 1

@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow import batches
-from dynaflow_drake.flow.checkpoint import MANIFEST, read_manifest, save_checkpoint
+from dynaflow_drake.flow.checkpoint import MANIFEST, load_checkpoint, read_manifest, save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import count_params
 from dynaflow_drake.flow.model import FlowModel, tree_is_finite
@@ -68,6 +68,7 @@ class Trainer:
     arrays: dict
     state: dict
     mesh: Mesh
+    init_from: dict | None = None  # the checkpoint a warm-started run began from (recorded in the manifest)
 
     @classmethod
     def create(cls, config: TrainConfig, arrays: dict, robot: Go1Config = GO1, normalizers=None, devices=None) -> "Trainer":
@@ -87,6 +88,22 @@ class Trainer:
         """Load a training state saved by `save` (msgpack; never unpickles)."""
         restored = flax.serialization.from_bytes(jax.device_get(self.state), train_state)
         self.state = _put(restored, NamedSharding(self.mesh, P()))
+
+    def warm_start(self, source) -> None:
+        """Start from a checkpoint's EMA weights and step count, with a fresh optimizer (`dynaflow train --init-from`)."""
+        meta = source.meta
+        for key in ("method", "model", "horizon"):
+            if meta["train_config"].get(key) != self.config.to_dict()[key]:
+                raise UserInputError(f"{source.path}: --init-from a checkpoint with another {key} "
+                                     f"({meta['train_config'].get(key)!r}, this run: {self.config.to_dict()[key]!r})")
+        params = jax.tree_util.tree_map(jnp.asarray, source.ema_params)
+        if jax.tree_util.tree_structure(params) != jax.tree_util.tree_structure(self.state["params"]):
+            raise UserInputError(f"{source.path}: --init-from weights do not match this run's network")
+        state = {"params": params, "ema_params": params, "opt_state": _optimizer(self.config).init(params),
+                 "step": jnp.asarray(meta["step"], jnp.int32), "nonfinite": jnp.zeros((), jnp.int32)}
+        self.state = _put(state, NamedSharding(self.mesh, P()))
+        self.init_from = {"path": str(source.path), "step": int(meta["step"]), "dataset_hash": meta.get("dataset_hash"),
+                          "weights_sha256": meta["files"], "optimizer": "fresh Adam state"}
 
     @property
     def step(self) -> int:
@@ -129,6 +146,7 @@ class Trainer:
             "dataset_hash": dataset_hash,
             "step": self.step,
             "param_count": count_params(self.state["params"]),
+            **({"init_from": self.init_from} if self.init_from else {}),
         }
 
     def save(self, out: Path, dataset_hash: str) -> None:
@@ -156,11 +174,18 @@ def _load_training_data(dataset_path: Path, config: TrainConfig):
 
 
 def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = False, progress: bool = True,
-          max_seconds: float | None = None) -> dict:
-    """Run (or resume) a training run into `out`; returns the final metrics."""
+          max_seconds: float | None = None, init_from: Path | None = None) -> dict:
+    """Run (or resume) a training run into `out`; returns the final metrics.
+
+    `init_from`: start a new run from that checkpoint's EMA weights, normalizers and step count (a fresh
+    optimizer), e.g. to continue a shipped weights-only checkpoint.
+    """
     out = Path(out)
     if (out / MANIFEST).exists() and not resume:
         raise UserInputError(f"{out}: already holds a checkpoint; pass --resume to continue it or choose another --out")
+    if init_from is not None and resume:
+        raise UserInputError("--init-from starts a new run; --resume continues the one in --out: pass one of them")
+    source = load_checkpoint(init_from) if init_from is not None else None
     ds, train_idx, _, data_hash = _load_training_data(dataset_path, config)
     arrays = batches.device_arrays(ds, train_idx, config.horizon)
     normalizers = None
@@ -171,11 +196,14 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
         if meta["dataset_hash"] != data_hash:
             raise UserInputError(f"{out}: --resume with a different dataset (hash {data_hash[:12]} vs {meta['dataset_hash'][:12]})")
         normalizers = (Standardizer.from_dict(meta["state_normalizer"]), Standardizer.from_dict(meta["cond_normalizer"]))
+    if source is not None:
+        normalizers = (Standardizer.from_dict(source.meta["state_normalizer"]), Standardizer.from_dict(source.meta["cond_normalizer"]))
     trainer = Trainer.create(config, arrays, normalizers=normalizers)
-    if normalizers is not None:
-        from dynaflow_drake.flow.checkpoint import load_checkpoint
-
+    if source is not None:
+        trainer.warm_start(source)
+    elif normalizers is not None:
         trainer.restore(load_checkpoint(out, with_train_state=True).train_state)
+        trainer.init_from = meta.get("init_from")
     return run_loop(trainer, out, data_hash, progress, max_seconds)
 
 
