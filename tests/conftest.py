@@ -27,6 +27,14 @@ def home(cfg):
 
 
 @pytest.fixture(scope="session")
+def arrays(cfg):
+    """Synthetic training arrays (the `dynaflow bench train` ones) for tiny training runs."""
+    from dynaflow_drake.flow.bench import _synthetic_arrays
+
+    return _synthetic_arrays(cfg)
+
+
+@pytest.fixture(scope="session")
 def mid_stride(cfg, home):
     """A state in motion with the front-right foot in the air: 6 steps of a trot-like swing from home."""
     from dynaflow_drake.physics.mujoco_rollout import MujocoRollout

@@ -11,7 +11,7 @@ import pytest
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.report import admissibility
 from dynaflow_drake.eval.sae import solve_inverse_dynamics
-from dynaflow_drake.eval.tracking import batched_step
+from dynaflow_drake.physics.mjx_rollout import jitted_step
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 
@@ -61,7 +61,7 @@ def test_data_transitions_are_feasible_under_phi(cfg, transitions, solved):
     x, u, x_next = transitions
     # The true actions reach the data's next states (same batch shape as the solver's check: one compile).
     reps = len(solved["x"]) // len(x)
-    reached = np.asarray(batched_step(cfg)(np.tile(x, (reps, 1)).astype(np.float32), np.tile(u, (reps, 1)).astype(np.float32)))[: len(x)]
+    reached = np.asarray(jitted_step(cfg)(np.tile(x, (reps, 1)).astype(np.float32), np.tile(u, (reps, 1)).astype(np.float32)))[: len(x)]
     assert np.linalg.norm(reached - x_next, axis=1).max() < SAE_PRECISION
 
 

@@ -7,7 +7,6 @@ import pytest
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.tre import tre, tre_by_group
 from dynaflow_drake.flow import batches
-from dynaflow_drake.flow.bench import _synthetic_arrays
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.methods import METHODS
 from dynaflow_drake.flow.model import FlowModel
@@ -20,11 +19,6 @@ from dynaflow_drake.robot import state as S
 TINY_VANILLA = {"method": "vanilla", "model": "small", "batch_size": 8, "steps": 2, "log_every": 1, "checkpoint_every": 2,
                 "learning_rate": 1e-2}
 N = 4
-
-
-@pytest.fixture(scope="module")
-def arrays(cfg):
-    return _synthetic_arrays(cfg)
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.flow.bench import _synthetic_arrays
 from dynaflow_drake.flow.checkpoint import MANIFEST, WEIGHTS, load_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import DiTConfig, count_params
@@ -27,11 +26,6 @@ from dynaflow_drake.robot import state as S
 TINY = {"method": "dynaflow", "model": "small", "batch_size": 8, "steps": 4, "log_every": 2, "checkpoint_every": 2}
 # float32 Φ compiled in two programs vs MuJoCo C float64: rounding amplified over 16 contact steps.
 PHI_TOLERANCE = {"base_position": 1e-4, "orientation": 1e-4, "joint_position": 2e-4, "base_velocity": 5e-3, "joint_velocity": 5e-3}
-
-
-@pytest.fixture(scope="module")
-def arrays(cfg):
-    return _synthetic_arrays(cfg)
 
 
 @pytest.fixture(scope="module")

@@ -153,14 +153,12 @@ def test_resume_refuses_a_different_seed_and_a_corrupt_middle_line(tmp_path, cap
 
 
 @pytest.fixture(scope="session")
-def tiny_checkpoint(tmp_path_factory):
-    from dynaflow_drake.flow.bench import _synthetic_arrays
+def tiny_checkpoint(tmp_path_factory, arrays):
     from dynaflow_drake.flow.config import TrainConfig
     from dynaflow_drake.flow.train import Trainer, run_loop
-    from dynaflow_drake.robot.config import GO1
 
     out = tmp_path_factory.mktemp("mc_ckpt") / "dynaflow"
-    run_loop(Trainer.create(TrainConfig.from_dict(TINY_DYNAFLOW), _synthetic_arrays(GO1)), out, "synthetic", progress=False)
+    run_loop(Trainer.create(TrainConfig.from_dict(TINY_DYNAFLOW), arrays), out, "synthetic", progress=False)
     return out
 
 

@@ -13,9 +13,6 @@ the report gives the MuJoCo C float64 one-step error on the same transitions as 
 
 from __future__ import annotations
 
-import functools
-
-import jax
 import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
@@ -24,13 +21,6 @@ from dynaflow_drake.data.dataset import Dataset
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
-
-
-@functools.lru_cache(maxsize=4)
-def _batched_step(cfg: Go1Config):
-    from dynaflow_drake.physics.mjx_rollout import get_physics
-
-    return jax.jit(jax.vmap(get_physics(cfg, "float32").step))
 
 
 def _in_batches(fn, inputs: tuple[np.ndarray, ...], batch: int, progress: bool, desc: str) -> np.ndarray:
@@ -56,7 +46,9 @@ def one_step_errors(ds: Dataset, traj_idx, cfg: Go1Config, batch: int = 1024, pr
     actions = _require_actions(ds)
     idx = np.asarray(traj_idx)
     x, u, nxt = ds.states[idx, :-1], actions[idx, :-1], ds.states[idx, 1:]
-    pred = _in_batches(_batched_step(cfg), (x.reshape(-1, S.STATE_DIM), u.reshape(-1, S.ACTION_DIM)), batch, progress, "replay 1-step")
+    from dynaflow_drake.physics.mjx_rollout import jitted_step
+
+    pred = _in_batches(jitted_step(cfg), (x.reshape(-1, S.STATE_DIM), u.reshape(-1, S.ACTION_DIM)), batch, progress, "replay 1-step")
     return pred.reshape(nxt.shape) - nxt
 
 

@@ -37,7 +37,7 @@ def admissibility(cfg, x0, states, batch: int, **solver_kwargs) -> tuple[np.ndar
     All n*H transitions are solved together, in chunks of `batch`.
     """
     from dynaflow_drake.eval.sae import solve_inverse_dynamics
-    from dynaflow_drake.eval.tracking import batched_step
+    from dynaflow_drake.physics.mjx_rollout import jitted_step
     from dynaflow_drake.robot import state as S
 
     states = np.asarray(states)
@@ -46,7 +46,7 @@ def admissibility(cfg, x0, states, batch: int, **solver_kwargs) -> tuple[np.ndar
     nxt = states.reshape(-1, S.STATE_DIM)
     u, _ = solve_inverse_dynamics(cfg, prev, nxt, batch=batch, **solver_kwargs)
     # SAE and its groups from one evaluation of f at ID (the solver's own residual differs by float32 rounding).
-    reached = np.asarray(batched_step(cfg, solver_kwargs.get("precision", "float32"))(prev, u))
+    reached = np.asarray(jitted_step(cfg, solver_kwargs.get("precision", "float32"))(prev, u))
     residual = (nxt - reached).reshape(n, H, S.STATE_DIM)
     sae = np.linalg.norm(residual, axis=-1)
     return sae, {g: np.linalg.norm(residual[..., sl], axis=-1) for g, sl in S.GROUPS.items()}

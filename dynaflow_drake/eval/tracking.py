@@ -8,25 +8,16 @@ z-axis's vertical component below fail_min_up_z (robot.state.failed); its later 
 
 from __future__ import annotations
 
-import functools
-
-import jax
 import numpy as np
 from tqdm import tqdm
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.sae import solve_inverse_dynamics
-from dynaflow_drake.physics.mjx_rollout import get_physics
+from dynaflow_drake.physics.mjx_rollout import jitted_step
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
 TRACKING = "tracking.png"
-
-
-@functools.lru_cache(maxsize=4)
-def batched_step(cfg: Go1Config, precision: str = "float32"):
-    """Jitted f over a batch: x (B, 37), u (B, 12) -> (B, 37) (Φ's one control step)."""
-    return jax.jit(jax.vmap(get_physics(cfg, precision).step))
 
 
 def track(cfg: Go1Config, x0, plans, progress: bool = False, **solver_kwargs) -> dict:
@@ -40,7 +31,7 @@ def track(cfg: Go1Config, x0, plans, progress: bool = False, **solver_kwargs) ->
     if plans.ndim != 3 or plans.shape[0] != x0.shape[0] or plans.shape[-1] != S.STATE_DIM:
         raise UserInputError(f"plans: expected shape ({x0.shape[0]}, H, 37), got {plans.shape}")
     B, H = plans.shape[:2]
-    step = batched_step(cfg, solver_kwargs.get("precision", "float32"))
+    step = jitted_step(cfg, solver_kwargs.get("precision", "float32"))
     states = np.full((B, H, S.STATE_DIM), np.nan)
     actions = np.full((B, H, S.ACTION_DIM), np.nan)
     failed_at = np.full(B, -1)

@@ -91,11 +91,11 @@ class Trainer:
 
     def warm_start(self, source) -> None:
         """Start from a checkpoint's EMA weights and step count, with a fresh optimizer (`dynaflow train --init-from`)."""
-        meta = source.meta
+        meta, ours = source.meta, self.config.to_dict()
         for key in ("method", "model", "horizon"):
-            if meta["train_config"].get(key) != self.config.to_dict()[key]:
+            if meta["train_config"].get(key) != ours[key]:
                 raise UserInputError(f"{source.path}: --init-from a checkpoint with another {key} "
-                                     f"({meta['train_config'].get(key)!r}, this run: {self.config.to_dict()[key]!r})")
+                                     f"({meta['train_config'].get(key)!r}, this run: {ours[key]!r})")
         params = jax.tree_util.tree_map(jnp.asarray, source.ema_params)
         if jax.tree_util.tree_structure(params) != jax.tree_util.tree_structure(self.state["params"]):
             raise UserInputError(f"{source.path}: --init-from weights do not match this run's network")
@@ -188,20 +188,18 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
     source = load_checkpoint(init_from) if init_from is not None else None
     ds, train_idx, _, data_hash = _load_training_data(dataset_path, config)
     arrays = batches.device_arrays(ds, train_idx, config.horizon)
-    normalizers = None
-    if resume and (out / MANIFEST).exists():
-        meta = read_manifest(out)
+    resuming = resume and (out / MANIFEST).exists()
+    meta = read_manifest(out) if resuming else source.meta if source is not None else None
+    if resuming:
         if _without_steps(meta["train_config"]) != _without_steps(json.loads(json.dumps(config.to_dict()))):
             raise UserInputError(f"{out}: --resume with a different config than the checkpoint's (only `steps` may change)")
         if meta["dataset_hash"] != data_hash:
             raise UserInputError(f"{out}: --resume with a different dataset (hash {data_hash[:12]} vs {meta['dataset_hash'][:12]})")
-        normalizers = (Standardizer.from_dict(meta["state_normalizer"]), Standardizer.from_dict(meta["cond_normalizer"]))
-    if source is not None:
-        normalizers = (Standardizer.from_dict(source.meta["state_normalizer"]), Standardizer.from_dict(source.meta["cond_normalizer"]))
+    normalizers = None if meta is None else (Standardizer.from_dict(meta["state_normalizer"]), Standardizer.from_dict(meta["cond_normalizer"]))
     trainer = Trainer.create(config, arrays, normalizers=normalizers)
     if source is not None:
         trainer.warm_start(source)
-    elif normalizers is not None:
+    elif resuming:
         trainer.restore(load_checkpoint(out, with_train_state=True).train_state)
         trainer.init_from = meta.get("init_from")
     return run_loop(trainer, out, data_hash, progress, max_seconds)

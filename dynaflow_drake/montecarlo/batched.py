@@ -26,7 +26,7 @@ from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.montecarlo.spec import Config, Push, Spec
 from dynaflow_drake.physics.model import model_hash
-from dynaflow_drake.physics.mjx_rollout import get_physics
+from dynaflow_drake.physics.mjx_rollout import jitted_step
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 from dynaflow_drake.station import command_segments, initial_state, realize_pushes
@@ -72,12 +72,6 @@ def trial_scenario(scenario: sc.Scenario, config: Config, push: Push, seed: int)
                                            actions_per_plan=config.actions_per_plan)
     sc.validate(s, cfg=sc.robot_config(s))
     return s
-
-
-@functools.lru_cache(maxsize=4)
-def plant_step(cfg: Go1Config):
-    """Jitted batched plant tick: x (B,37), u (B,12), force (B,3) on the trunk CoM (world) -> x' (B,37)."""
-    return jax.jit(jax.vmap(get_physics(cfg).step))
 
 
 @functools.lru_cache(maxsize=8)
@@ -146,7 +140,7 @@ def rollout_cell(scenario: sc.Scenario, config: Config, pushes: list[Push], seed
     ticks = math.ceil(scenario.duration / dt - 1e-9)
     force = push_forces(trials, dt, ticks)
     segments = command_segments(scenario)
-    step = plant_step(cfg)
+    step = jitted_step(cfg)  # with the pushes as the trunk force
     plan = None if config.checkpoint is None else flow_sampler(config.checkpoint, config.flow_steps, cfg)
     latency = 0 if plan is None else ctrl.latency_ticks
     fixed = None if plan is None else ctrl.planner.fixed_noise_seed

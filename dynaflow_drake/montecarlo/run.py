@@ -4,14 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import time
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
 from dynaflow_drake.montecarlo import report
-from dynaflow_drake.montecarlo.runner import RESULTS, check_meta, read_results, run_trials, trial_key
+from dynaflow_drake.montecarlo.runner import RESULTS, append_results, check_meta, read_results, run_trials, trial_key
 from dynaflow_drake.montecarlo.spec import default_spec_path, load_spec
 
 BACKENDS = ("drake", "batched")  # drake: a Drake diagram per trial, in workers; batched: one MJX batch per cell
@@ -93,9 +92,7 @@ def _run_cells(spec, configs, scenario, out: Path, trials: int, progress: bool) 
         if todo:
             new = run_cell(scenario, c, spec, todo, progress)
             with open(path, "a") as f:
-                f.write("".join(json.dumps(r) + "\n" for r in new))
-                f.flush()
-                os.fsync(f.fileno())
+                append_results(f, new)
             records.update((trial_key(r), r) for r in new)
     return [records[(c.method, c.cell, i)] for c in configs for i in range(trials)]
 

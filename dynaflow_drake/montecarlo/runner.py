@@ -49,6 +49,13 @@ def read_results(path: Path) -> list[dict]:
     return records
 
 
+def append_results(f, records: list[dict]) -> None:
+    """Append records to the open results.jsonl `f` and sync, so a killed run keeps every finished trial."""
+    f.write("".join(json.dumps(r) + "\n" for r in records))
+    f.flush()
+    os.fsync(f.fileno())
+
+
 def check_meta(out: Path, spec: Spec, scenario_text: str) -> None:
     """Refuse to mix results of another scenario/seed/push distribution into `out`; else record ours."""
     meta = {"scenario_sha256": hashlib.sha256(scenario_text.encode()).hexdigest(), **spec.fingerprint()}
@@ -79,9 +86,7 @@ def run_trials(spec: Spec, configs: list[Config], scenario_text: str, out: Path,
         with ctx.Pool(min(workers, len(tasks)), initializer=_init_worker, initargs=(scenario_text,)) as pool, \
                 open(path, "a") as f, tqdm(total=len(tasks), desc="trials", unit="trial", disable=not progress) as bar:
             for record in pool.imap_unordered(_run_trial, tasks):
-                f.write(json.dumps(record) + "\n")
-                f.flush()
-                os.fsync(f.fileno())
+                append_results(f, [record])
                 records[trial_key(record)] = record
                 bar.update(1)
             pool.close()

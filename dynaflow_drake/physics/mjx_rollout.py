@@ -98,6 +98,12 @@ def get_physics(cfg: Go1Config, precision: str = "float32") -> MjxPhysics:
 
 
 @functools.lru_cache(maxsize=8)
+def jitted_step(cfg: Go1Config, precision: str = "float32"):
+    """A jitted batched f (Φ's one control step), shared across callers: x (B, 37), u (B, 12)[, trunk_force (B, 3)] -> (B, 37)."""
+    return jax.jit(jax.vmap(get_physics(cfg, precision).step))
+
+
+@functools.lru_cache(maxsize=8)
 def jitted_rollout(cfg: Go1Config, precision: str = "float32", batched: bool = True):
     """A jitted Φ (batched or single), shared across callers."""
     phys = get_physics(cfg, precision)
