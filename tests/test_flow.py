@@ -19,7 +19,7 @@ from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import DiTConfig, count_params
 from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.flow.planner import load_planner
-from dynaflow_drake.flow.train import NonFiniteError, Trainer, run_loop, train
+from dynaflow_drake.flow.train import NonFiniteError, Trainer, carry_metrics, run_loop, train
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 
@@ -107,10 +107,11 @@ def test_init_from_starts_at_the_checkpoints_ema_weights_and_step(arrays, traine
     assert warm.step == 4 and int(warm.state["opt_state"][1][0].count) == 0  # a fresh Adam state
     for x, y in zip(jax.tree_util.tree_leaves(warm.state["params"]), jax.tree_util.tree_leaves(source.ema_params)):
         assert np.array_equal(np.asarray(x), np.asarray(y))
+    carry_metrics(trained[1], tmp_path, warm.step)  # as train() does: the source's curve continues
     run_loop(warm, tmp_path, "synthetic", progress=False)
     meta = load_checkpoint(tmp_path).meta
     assert meta["step"] == 6 and meta["init_from"]["step"] == 4 and meta["init_from"]["path"] == str(trained[1])
-    assert [json.loads(line)["step"] for line in (tmp_path / "metrics.jsonl").read_text().splitlines()] == [6]
+    assert [json.loads(line)["step"] for line in (tmp_path / "metrics.jsonl").read_text().splitlines()] == [2, 4, 6]
 
     wider = Trainer.create(TrainConfig.from_dict({**TINY, "model": {**config.to_dict()["model"], "d_model": 64}}), arrays)
     with pytest.raises(UserInputError, match="--init-from a checkpoint with another model"):

@@ -87,15 +87,19 @@ def box_plot(samples: dict[str, dict], path: Path, log_y: bool = False) -> None:
                    whiskerprops={"color": color}, capprops={"color": color})
         if log_y:
             ax.set_yscale("log")
+        tops = []
         for i, values in zip(present, data):
-            top = np.percentile(values, 75) + 1.5 * (np.percentile(values, 75) - np.percentile(values, 25))
-            top = min(top, values.max())
-            ax.annotate(f"{values.mean():.3g}", (x[i] + dx, top), textcoords="offset points", xytext=(0, 4),
-                        ha="center", fontsize=8, color=color)
+            q1, q3 = np.percentile(values, [25, 75])
+            tops.append(values[values <= q3 + 1.5 * (q3 - q1)].max())  # the upper whisker's end
+            ax.annotate(f"{values.mean():.3g}", (x[i] + dx, tops[-1]), textcoords="offset points", xytext=(0, 4),
+                        ha="center", fontsize=8, color=color, annotation_clip=False)
         ax.set_ylabel(key.upper(), color=color)
         ax.tick_params(axis="y", colors=color)
         ax.margins(y=0.12)
-    ax_sae.set_xticks(x, labels)
+        if not log_y:  # room for the labels above the highest whisker
+            ax.set_ylim(top=max(ax.get_ylim()[1], 1.12 * max(tops)))
+    long_labels = max(len(label) for label in labels) > 12
+    ax_sae.set_xticks(x, labels, rotation=20 if long_labels else 0, ha="right" if long_labels else "center")
     ax_sae.set_xlim(-0.6, len(labels) - 0.4)
     ax_sae.grid(axis="y", alpha=0.3)
     ax_sae.set_title("SAE (red) and TRE (blue) per method; mean above each box")

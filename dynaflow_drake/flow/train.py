@@ -199,6 +199,7 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
     trainer = Trainer.create(config, arrays, normalizers=normalizers)
     if source is not None:
         trainer.warm_start(source)
+        carry_metrics(Path(init_from), out, trainer.step)
     elif resuming:
         trainer.restore(load_checkpoint(out, with_train_state=True).train_state)
         trainer.init_from = meta.get("init_from")
@@ -252,6 +253,14 @@ def _read_metrics(path: Path, up_to: int) -> list[dict]:
         return []
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     return [r for r in rows if r["step"] <= up_to]
+
+
+def carry_metrics(source: Path, out: Path, up_to: int) -> None:
+    """Start `out`'s metrics.jsonl with the source run's rows up to its step, so the loss curve is continuous."""
+    rows = _read_metrics(source / "metrics.jsonl", up_to)
+    if rows:
+        out.mkdir(parents=True, exist_ok=True)
+        _write_metrics(out / "metrics.jsonl", rows)
 
 
 def _write_metrics(path: Path, rows: list[dict]) -> None:
