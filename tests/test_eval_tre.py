@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.eval.tre import tre, tre_by_group
+from dynaflow_drake.eval.tre import speed_bias, tre, tre_by_group
 from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.methods import METHODS
@@ -38,6 +38,19 @@ def test_tre_is_zero_for_identical_trajectories():
     X = np.random.default_rng(0).normal(size=(5, 16, S.STATE_DIM))
     assert np.array_equal(tre(X, X.copy()), np.zeros(5))
     assert all(np.array_equal(v, np.zeros(5)) for v in tre_by_group(X, X.copy()).values())
+
+
+def test_speed_bias_compares_mean_base_frame_forward_speeds(home):
+    ref = np.tile(home, (3, 16, 1))
+    ref[..., S.BASE_QUAT] = [1.0, 0.0, 0.0, 0.0]  # level and facing +x: base frame = world frame
+    ref[..., S.BASE_LINVEL] = [1.2, 0.0, 0.0]
+    ref[2, :, S.BASE_LINVEL] = [-1.0, 0.0, 0.0]  # walking backwards
+    gen = ref.copy()
+    gen[0, :, S.BASE_LINVEL] = [0.6, 0.3, 0.0]  # slower forward, some sideways
+    gen[1, :, S.BASE_QUAT] = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]  # yawed 90 deg: world +x is body -y
+    gen[2, :, S.BASE_LINVEL] = [-0.5, 0.0, 0.0]  # slower backwards is slower too
+    np.testing.assert_allclose(speed_bias(ref, gen), [-0.6, -1.2, -0.5], atol=1e-12)
+    assert np.array_equal(speed_bias(ref, ref.copy()), np.zeros(3))
 
 
 def test_tre_is_the_mean_squared_difference_over_steps_and_dimensions():

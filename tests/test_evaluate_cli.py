@@ -76,9 +76,10 @@ def test_evaluate_writes_results_for_every_entry(evaluated):
         assert 0 <= s["min"] <= s["q1"] <= s["median"] <= s["q3"] <= s["max"] and np.isfinite(s["mean"])
         assert set(e["sae_by_group"]) == {"base_position", "orientation", "joint_position", "base_velocity", "joint_velocity"}
         if label == "Data":
-            assert "tre" not in e
+            assert "tre" not in e and "speed_bias" not in e
         else:
             assert e["tre"]["count"] == N and e["tre"]["min"] >= 0
+            assert e["speed_bias"]["count"] == N and np.isfinite(e["speed_bias"]["mean"])
         assert e["tracking"]["runs"] == TRACK and 0 <= e["tracking"]["survival_mean"] <= 1
 
 

@@ -75,13 +75,16 @@ def _evaluate(args) -> int:
 
 
 def _table(results: dict) -> str:
-    """A plain-text summary: SAE and TRE mean/median and tracking survival per entry."""
-    rows = [f"{'entry':<18}{'SAE mean':>11}{'SAE median':>12}{'TRE mean':>11}{'TRE median':>12}{'survived':>10}"]
+    """A plain-text summary: SAE and TRE mean/median, mean speed bias and tracking survival per entry."""
+    width = max([18] + [len(label) + 2 for label in results["entries"]])
+    rows = [f"{'entry':<{width}}{'SAE mean':>11}{'SAE median':>12}{'TRE mean':>11}{'TRE median':>12}{'v_x bias':>10}{'survived':>10}"]
+    nan = {"mean": float("nan"), "median": float("nan")}
     for label, e in results["entries"].items():
-        tre = e.get("tre") or {"mean": float("nan"), "median": float("nan")}
+        tre, bias = e.get("tre") or nan, e.get("speed_bias") or nan
         trk = e.get("tracking")
         survived = f"{trk['survived']}/{trk['runs']}" if trk else "-"
-        rows.append(f"{label:<18}{e['sae']['mean']:>11.4g}{e['sae']['median']:>12.4g}{tre['mean']:>11.4g}{tre['median']:>12.4g}{survived:>10}")
+        rows.append(f"{label:<{width}}{e['sae']['mean']:>11.4g}{e['sae']['median']:>12.4g}{tre['mean']:>11.4g}{tre['median']:>12.4g}"
+                    f"{bias['mean']:>10.3f}{survived:>10}")
     return "\n".join(rows)
 
 
@@ -181,7 +184,7 @@ def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 25
 
     from dynaflow_drake.data.dataset import dataset_hash, load_dataset
     from dynaflow_drake.eval import report, sae as sae_mod, tracking as trk
-    from dynaflow_drake.eval.tre import tre, tre_by_group
+    from dynaflow_drake.eval.tre import speed_bias, tre, tre_by_group
     from dynaflow_drake.flow.config import TrainConfig
     from dynaflow_drake.machine import machine_info
 
@@ -215,8 +218,10 @@ def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 25
         sae_values, groups = report.admissibility(cfg, windows["x0"], e["states"], batch=min(sae_batch, n * cfg.horizon), **solver_kwargs)
         is_data = label == DATA_LABEL
         tre_values = None if is_data else tre(windows["X1"], e["states"])
+        compared = {} if is_data else {"tre_groups": tre_by_group(windows["X1"], e["states"]),
+                                       "speed_bias": speed_bias(windows["X1"], e["states"])}
         blocks[label] = {"checkpoint": e["checkpoint"], "variant": e["variant"],
-                         **report.entry_metrics(sae_values, groups, tre_values, None if is_data else tre_by_group(windows["X1"], e["states"]))}
+                         **report.entry_metrics(sae_values, groups, tre_values, **compared)}
         arrays[f"{label}/sae"] = sae_values
         arrays[f"{label}/states"] = np.asarray(e["states"], np.float32)
         if e["actions"] is not None:
@@ -260,6 +265,7 @@ def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 25
                     "by_group": "L2 norm of the same residual restricted to each group of dynaflow_drake.robot.state.GROUPS",
                     "solver": {**settings, "box": [-1.0, 1.0], "batch": min(sae_batch, n * cfg.horizon)}},
             "tre": "per plan: mean over H x 37 of the squared raw-state difference to the reference window (same x0, same fixed noise)",
+            "speed_bias": "per plan: |mean base-frame v_x over its H states| minus the reference window's (m/s); < 0: slower",
             "tracking": None if not tracking else {
                 "plans_per_entry": tracking, "windows": f"the first {tracking} of the n",
                 "rule": "u_i = ID(simulated state, plan state i), simulated with Φ's one-step f, chained from the simulated state",

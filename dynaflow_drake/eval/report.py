@@ -52,12 +52,15 @@ def admissibility(cfg, x0, states, batch: int, **solver_kwargs) -> tuple[np.ndar
     return sae, {g: np.linalg.norm(residual[..., sl], axis=-1) for g, sl in S.GROUPS.items()}
 
 
-def entry_metrics(sae_values, sae_groups: dict, tre_values=None, tre_groups: dict | None = None) -> dict:
-    """The results.json block of one entry: statistics of SAE (per transition) and TRE (per sample), with group breakdowns."""
+def entry_metrics(sae_values, sae_groups: dict, tre_values=None, tre_groups: dict | None = None, speed_bias=None) -> dict:
+    """The results.json block of one entry: statistics of SAE (per transition) and TRE (per sample), with group
+    breakdowns, and of the speed bias (per sample) when given."""
     block = {"sae": summary(sae_values), "sae_by_group": {g: summary(v) for g, v in sae_groups.items()}}
     if tre_values is not None:
         block["tre"] = summary(tre_values)
         block["tre_by_group"] = {g: summary(v) for g, v in (tre_groups or {}).items()}
+    if speed_bias is not None:
+        block["speed_bias"] = summary(speed_bias)
     return block
 
 

@@ -1,4 +1,4 @@
-"""Trajectory Reconstruction Error: MSE between a reference trajectory and a generated one.
+"""Trajectory Reconstruction Error: MSE between a reference trajectory and a generated one (and its speed bias).
 
 TRE(X̃, X̂) = mean over the H steps and the 37 state dimensions of (X̂ - X̃)², per sample, in raw
 state units (DynaFlow paper, Sec. VI-A). It is meaningful only when the generated trajectory
@@ -31,3 +31,10 @@ def tre_by_group(reference, generated) -> dict[str, np.ndarray]:
     reference, generated = _check_pair(reference, generated)
     sq = (generated - reference) ** 2
     return {name: sq[..., sl].mean(axis=(-2, -1)) for name, sl in S.GROUPS.items()}
+
+
+def speed_bias(reference, generated) -> np.ndarray:
+    """Per-sample |mean base-frame v_x| (m/s) of generated minus reference's: < 0 when plans walk slower, either way."""
+    reference, generated = _check_pair(reference, generated)
+    speed = lambda x: np.abs(S.body_linear_velocity(x, np)[..., 0].mean(axis=-1))
+    return speed(generated) - speed(reference)
