@@ -13,26 +13,13 @@ the report gives the MuJoCo C float64 one-step error on the same transitions as 
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
-from tqdm import tqdm
 
+from dynaflow_drake.batching import in_padded_batches
 from dynaflow_drake.data.dataset import Dataset
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
-
-
-def _in_batches(fn, inputs: tuple[np.ndarray, ...], batch: int, progress: bool, desc: str) -> np.ndarray:
-    """fn over the leading axis of inputs in fixed-size (padded) batches, so one compile serves all."""
-    n = inputs[0].shape[0]
-    out = []
-    for start in tqdm(range(0, n, batch), desc=desc, unit="batch", disable=not progress):
-        chunk = [a[start:start + batch] for a in inputs]
-        k = chunk[0].shape[0]
-        chunk = [np.concatenate([c, np.repeat(c[-1:], batch - k, axis=0)]) if k < batch else c for c in chunk]
-        out.append(np.asarray(fn(*(jnp.asarray(c) for c in chunk)))[:k])
-    return np.concatenate(out)
 
 
 def _require_actions(ds: Dataset) -> np.ndarray:
@@ -48,7 +35,7 @@ def one_step_errors(ds: Dataset, traj_idx, cfg: Go1Config, batch: int = 1024, pr
     x, u, nxt = ds.states[idx, :-1], actions[idx, :-1], ds.states[idx, 1:]
     from dynaflow_drake.physics.mjx_rollout import jitted_step
 
-    pred = _in_batches(jitted_step(cfg), (x.reshape(-1, S.STATE_DIM), u.reshape(-1, S.ACTION_DIM)), batch, progress, "replay 1-step")
+    pred = in_padded_batches(jitted_step(cfg), (x.reshape(-1, S.STATE_DIM), u.reshape(-1, S.ACTION_DIM)), batch, progress, "replay 1-step")
     return pred.reshape(nxt.shape) - nxt
 
 
@@ -77,7 +64,7 @@ def window_errors(ds: Dataset, traj_idx, cfg: Go1Config, horizon: int, batch: in
     x0 = ds.states[idx][:, t0].reshape(-1, S.STATE_DIM)
     U = actions[idx][:, steps].reshape(-1, horizon, S.ACTION_DIM)
     target = ds.states[idx][:, steps + 1].reshape(-1, horizon, S.STATE_DIM)
-    pred = _in_batches(jitted_rollout(cfg, "float32"), (x0, U), batch, progress, f"replay H={horizon}")
+    pred = in_padded_batches(jitted_rollout(cfg, "float32"), (x0, U), batch, progress, f"replay H={horizon}")
     return pred - target
 
 

@@ -47,8 +47,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy
-from tqdm import tqdm
 
+from dynaflow_drake.batching import in_padded_batches
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.physics.mjx_rollout import get_physics
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
@@ -169,16 +169,9 @@ def solve_inverse_dynamics(cfg: Go1Config, x, x_next, iterations: int = ITERATIO
     xs_all, xn_all = np.tile(x, (restarts + 1, 1)), np.tile(x_next, (restarts + 1, 1))
     rows = starts.shape[0]
     chunk = -(-min(batch, rows) // SUB_BATCH) * SUB_BATCH
-    us, rs = [], []
     with _one_blas_thread():
-        for lo in tqdm(range(0, rows, chunk), desc="inverse dynamics", unit="chunk", disable=not progress):
-            parts = [a[lo:lo + chunk] for a in (xs_all, xn_all, starts)]
-            real = parts[0].shape[0]
-            parts = [np.concatenate([a, np.repeat(a[-1:], chunk - real, 0)]) for a in parts]
-            u, r = run(*(jnp.asarray(a, dtype) for a in parts))
-            us.append(np.asarray(u)[:real])
-            rs.append(np.asarray(r)[:real])
-    u, r = np.concatenate(us).reshape(restarts + 1, n, -1), np.concatenate(rs).reshape(restarts + 1, n)
+        u, r = in_padded_batches(run, (xs_all, xn_all, starts), chunk, progress, "inverse dynamics", dtype)
+    u, r = u.reshape(restarts + 1, n, -1), r.reshape(restarts + 1, n)
     best = np.argmin(r, axis=0)
     u, r = u[best, np.arange(n)], r[best, np.arange(n)]
     return (u[0], r[0]) if single else (u, r)

@@ -199,7 +199,7 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
     trainer = Trainer.create(config, arrays, normalizers=normalizers)
     if source is not None:
         trainer.warm_start(source)
-        carry_metrics(Path(init_from), out, trainer.step)
+        carry_metrics(source.path, out, trainer.step)
     elif resuming:
         trainer.restore(load_checkpoint(out, with_train_state=True).train_state)
         trainer.init_from = meta.get("init_from")
