@@ -12,7 +12,7 @@ from dynaflow_drake.errors import UserInputError
 # `dynaflow bench WHAT`. Each subcommand sets `func(args) -> int | None`.
 COMMAND_MODULES = (
     "dynaflow_drake.physics.commands",
-    "dynaflow_drake.systems.commands",
+    "dynaflow_drake.composition.commands",
     "dynaflow_drake.data.commands",
     "dynaflow_drake.data.mocap_commands",
     "dynaflow_drake.expert.commands",
@@ -20,6 +20,8 @@ COMMAND_MODULES = (
     "dynaflow_drake.eval.commands",
     "dynaflow_drake.hardware.commands",
     "dynaflow_drake.montecarlo.commands",
+    "dynaflow_drake.sim2sim.commands",
+    "dynaflow_drake.benchmark.commands",
 )
 
 

@@ -200,3 +200,23 @@ def test_cli_convert_and_its_one_line_error(home, tmp_path, capsys):
     assert cli.main(["data", "convert", str(tmp_path / "in.npz"), "--out", str(tmp_path / "o2.npz")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("dynaflow: error:") and "--gait" in err and "\n" not in err
+
+
+def test_command_gap_on_a_hand_case(home):
+    """Base yawed by 90°: world velocity (0, 1, 0) is body v_x = 1; body ω_z = 0.5. Windows are t = 0 … T−H−1."""
+    from dynaflow_drake.data.command_gap import body_velocity, command_gap, informative_fraction
+
+    x = np.tile(home, (1, 6, 1))
+    x[..., 3:7] = [np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]
+    x[..., 19:22] = [0.0, 1.0, 0.0]
+    x[..., 24] = 0.5
+    np.testing.assert_allclose(body_velocity(x)[0, 0], [1.0, 0.0, 0.5], atol=1e-12)
+    commands = np.tile([1.0, 0.0, 0.5], (1, 6, 1))
+    commands[0, 1] = [1.15, 0.1, 0.4]  # within 0.2 in every component
+    commands[0, 2] = [1.0, 0.0, 0.8]  # omega_z off by 0.3
+    commands[0, 3] = [0.5, 0.0, 0.5]  # v_x off by 0.5
+    commands[0, 4] = [0.0, 0.0, 0.0]  # the last start for H = 1 is t = 4; t = 5 has no window
+    np.testing.assert_allclose(command_gap(x, commands, 1)[0], [0.0, 0.15, 0.3, 0.5, 1.0], atol=1e-9)
+    assert informative_fraction(x, commands, 1) == pytest.approx(3 / 5)
+    assert informative_fraction(x, commands, 3) == pytest.approx(1 / 3)
+    assert np.isnan(informative_fraction(x, commands, 6))

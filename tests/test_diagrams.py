@@ -3,9 +3,9 @@
 import pytest
 from pydrake.common.yaml import yaml_load_data
 
-from dynaflow_drake import scenario as sc
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.robot.config import REPO_ROOT
-from dynaflow_drake.station import build_diagram
+from dynaflow_drake.composition.station import build_diagram
 from dynaflow_drake.systems.diagrams import diagram_dot
 
 DIAGRAMS = REPO_ROOT / "diagrams"

@@ -6,13 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dynaflow_drake import scenario as sc
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.data.dataset import Dataset, make_meta, save_dataset
 from dynaflow_drake.data.mocap_diagnostics import foot_clearance
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.robot.config import REPO_ROOT
-from dynaflow_drake.station import build_diagram
+from dynaflow_drake.composition.station import build_diagram
 
 GALLOP = REPO_ROOT / "scenarios" / "gallop_mocap.yaml"
 RUN01 = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap" / "dog_run01_joint_pos.txt"

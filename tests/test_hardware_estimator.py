@@ -11,7 +11,7 @@ from dynaflow_drake.hardware.estimator import KinematicEstimator, LegKinematics,
 from dynaflow_drake.hardware.udp import low_state_vector
 from dynaflow_drake.physics.model import FOOT_GEOMS, load_model
 from dynaflow_drake.robot import state as S
-from dynaflow_drake.systems.mujoco_plant import LOW_STATE
+from dynaflow_drake.robot.low_level import LOW_STATE
 
 HW = Go1Hardware()
 DT = HW.period

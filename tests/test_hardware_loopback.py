@@ -16,7 +16,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.hardware import codec
-from dynaflow_drake.hardware.config import Go1Hardware
+from dynaflow_drake.hardware.config import GainPhase, Go1Hardware, SitDownPhase, WalkPhase
 from dynaflow_drake.hardware.emulator import EmulatedGo1
 from dynaflow_drake.hardware.go1_hardware import STATUS
 from dynaflow_drake.hardware.safety import Fault, Phase
@@ -24,8 +24,10 @@ from dynaflow_drake.hardware.station import hardware_simulator_config, make_hard
 from dynaflow_drake.hardware.udp import Go1Link
 from dynaflow_drake.physics.model import keyframe_state
 from dynaflow_drake.robot import state as S
+from dynaflow_drake.robot.config import REPO_ROOT
 
 LOOPBACK = "127.0.0.1"
+QUICK_START = {"stand_up": GainPhase(0.0), "hold": GainPhase(0.0)}  # straight to the walk phase
 
 
 class FakeRobot:
@@ -147,7 +149,7 @@ def test_socket_fuzz_forwards_nothing_and_the_link_keeps_running(cfg):
 def test_stale_state_sends_damping_on_the_next_cycle_over_the_wire(cfg):
     """Deterministic clock: cycles every 2 ms; the robot stops answering; the first cycle past the gap sends damping."""
     with FakeRobot(cfg) as robot:
-        hw = robot.hw(hold_seconds=0.0, ramp_seconds=0.01)
+        hw = robot.hw(**QUICK_START, walk=WalkPhase(0.01))
         link = Go1Link(hw, cfg)
         link.open()
         try:
@@ -213,14 +215,15 @@ def _run_station(hw, cfg, seconds, sources):
         states = LogVectorOutput(station.GetOutputPort("state_estimated"), b, hw.period)
         sim = Simulator(b.Build())
         ApplySimulatorConfig(hardware_simulator_config(hw), sim)
-        sim.AdvanceTo(seconds)
+        sim.Initialize()
+        sim.AdvanceTo(station.interface.link_started_at + seconds)  # `seconds` of the robot's time
         ctx = sim.get_context()
         return status.FindLog(ctx).data().T, states.FindLog(ctx).data().T
 
 
 def test_nan_action_never_leaves_the_process(cfg):
     with FakeRobot(cfg) as robot:
-        hw = robot.hw(hold_seconds=0.0, ramp_seconds=0.05, watchdog_gap_s=0.25)  # a shared CI box may stall > 10 ms
+        hw = robot.hw(**QUICK_START, walk=WalkPhase(0.05), watchdog_gap_s=0.25)  # a shared CI box may stall > 10 ms
         action = np.zeros(12)
         action[7] = np.nan
         status, _ = _run_station(hw, cfg, 0.3, {"action": action})
@@ -257,7 +260,7 @@ def test_station_refuses_to_run_faster_than_real_time(cfg):
 
 def test_estop_input_latches_damping(cfg):
     with FakeRobot(cfg) as robot:
-        hw = robot.hw(hold_seconds=0.0, ramp_seconds=0.05, watchdog_gap_s=0.25)
+        hw = robot.hw(**QUICK_START, walk=WalkPhase(0.05), watchdog_gap_s=0.25)
         status, _ = _run_station(hw, cfg, 0.2, {"action": np.zeros(12), "estop": np.array([1.0])})
         cmds = robot.commands()
     assert status[-1, STATUS["faults"]] == Fault.ESTOP and status[-1, STATUS["phase"]] == Phase.DAMPING
@@ -315,7 +318,8 @@ def test_end_to_end_stand_against_the_emulator(cfg, tmp_path):
         # processes can be descheduled for tens of ms (the emulated robot's clock stops with them, a real one's
         # does not). `dynaflow bench hardware` measures the timing.
         # As `--set robot.robot_ip=127.0.0.1` would: local_ip stays "auto" (here 127.0.0.1); a free local port.
-        hw = Go1Hardware(robot_ip=LOOPBACK, robot_port=port, local_port=0, hold_seconds=0.2, ramp_seconds=0.5,
+        hw = Go1Hardware(robot_ip=LOOPBACK, robot_port=port, local_port=0, stand_up=GainPhase(0.3), hold=GainPhase(0.2),
+                         walk=WalkPhase(0.5), sit_down=SitDownPhase(0.3),
                          watchdog_gap_s=0.25, command_timeout_s=0.5)
         with make_hardware_station(hw, cfg) as station:
             b = DiagramBuilder()
@@ -325,18 +329,20 @@ def test_end_to_end_stand_against_the_emulator(cfg, tmp_path):
             s_log = LogVectorOutput(station.GetOutputPort("hardware_status"), b, cfg.control_dt)
             sim = Simulator(b.Build())
             ApplySimulatorConfig(hardware_simulator_config(hw), sim)
-            sim.AdvanceTo(3.0)
+            sim.Initialize()
+            t_end = station.interface.link_started_at + 3.0  # 3 s of the robot's time
+            sim.AdvanceTo(t_end)
             status = s_log.FindLog(sim.get_context()).data()[:, -1]
             proc.send_signal(signal.SIGTERM)  # stop the robot while the station still commands it ...
             proc.wait(timeout=30)
-            sim.AdvanceTo(3.0 + 5 * cfg.control_dt)  # ... and let the station take the robot's last replies
+            sim.AdvanceTo(t_end + 5 * cfg.control_dt)  # ... and let the station take the robot's last replies
             X = x_log.FindLog(sim.get_context()).data().T
     finally:
         if proc.poll() is None:
             proc.kill()
     emu = json.loads(stats_path.read_text())
     truth = np.asarray(emu["final_state"])
-    assert status[STATUS["phase"]] == Phase.RUN and status[STATUS["faults"]] == Fault.NONE
+    assert status[STATUS["phase"]] == Phase.WALK and status[STATUS["faults"]] == Fault.NONE
     assert status[STATUS["accepted_states"]] > 100 and status[STATUS["rejected_packets"]] == 0
     assert emu["commands"] > 100 and emu["rejected"] == 0 and emu["steps"] > 100
     # Stayed up the whole time (push-trial criterion) and stood back at the nominal height at the end.
@@ -367,3 +373,54 @@ def test_bench_fuzz_and_watchdog_figures_run_small():
     assert fuzz["socket"]["seen"] == fuzz["socket"]["packets"] and fuzz["socket"]["faults"] == "NONE"
     watchdog = bench_watchdog(2)
     assert watchdog["measured"] >= 1 and watchdog["decided_after_gap_us"]["p50"] > 0
+
+
+def test_process_link_reports_a_bad_address_as_user_input():
+    from dynaflow_drake.hardware.link_process import ProcessLink
+
+    with pytest.raises(UserInputError, match="robot.local_ip"):
+        ProcessLink(Go1Hardware(local_ip="192.0.2.1", local_port=0)).start()  # TEST-NET address: not on this host
+
+
+def test_process_link_sends_damping_and_exits_when_the_diagram_process_dies(cfg):
+    """A diagram process that starts the link, commands for 0.5 s and dies (os._exit: no cleanup at all)."""
+    with FakeRobot(cfg) as robot:
+        code = ("import os, time, numpy as np\n"
+                "from dynaflow_drake.hardware.config import GainPhase, Go1Hardware\n"
+                "from dynaflow_drake.hardware.link_process import ProcessLink\n"
+                f"link = ProcessLink(Go1Hardware(robot_ip='{LOOPBACK}', robot_port={robot.port}, local_port=0, "
+                "stand_up=GainPhase(0.0), hold=GainPhase(0.0), watchdog_gap_s=0.25))\n"
+                "link.set_command(np.zeros(12), False)\nlink.start()\nend = time.monotonic() + 0.5\n"
+                "while time.monotonic() < end:\n    link.set_command(np.zeros(12), False)\n    time.sleep(0.01)\nos._exit(0)\n")
+        subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+        died = time.monotonic()
+        wait_for(lambda: robot.received and time.monotonic() - robot.received[-1][0] > 0.5, timeout=30)
+        arrivals = np.array([t for t, _ in robot.received])
+        damping = np.array([c.kp[0] == 0.0 and c.q[0] == codec.POS_STOP_F for c in robot.commands()])
+    assert not damping[arrivals < died - 0.1].all()  # it servoed while the diagram lived
+    assert damping[arrivals > died + 0.5].all() and (arrivals > died + 0.5).any()  # damping after, until it stopped
+
+
+def test_hardware_run_summary_has_phases_judged_apart_and_the_link_timing(cfg, tmp_path):
+    """`dynaflow run` of a hardware scenario (hold pose, no planner) against the emulator: summary.json fields."""
+    from dynaflow_drake.composition.commands import run_scenario
+
+    proc, port, _ = _start_emulator(tmp_path, seconds=120)
+    try:
+        overrides = [f"robot.robot_ip={LOOPBACK}", f"robot.robot_port={port}", "robot.local_port=0", "robot.watchdog_gap_s=0.25",
+                     "robot.command_timeout_s=0.5", "robot.sit_down.duration=0.3", "robot.stand_up.duration=0.5",
+                     "robot.hold.duration=0.2", "duration=4.0"]  # a loaded machine may take seconds to start the link
+        summary = run_scenario(REPO_ROOT / "scenarios" / "hardware_trot.yaml", tmp_path / "run", overrides,
+                               "{controller: !HoldPose {}, plots: false, visualization: {replay_html: false}}", progress=False)
+    finally:
+        proc.kill()
+    written = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert written["phases"].keys() == {"stand_up", "hold", "walk", "sit_down"}
+    assert written["survived"] is True, written["link"]["fault_events"]
+    stand, hold, walk = (written["phases"][k] for k in ("stand_up", "hold", "walk"))
+    assert stand["end_s"] == pytest.approx(hold["start_s"]) and hold["end_s"] == pytest.approx(walk["start_s"])
+    assert walk["samples"] > 10 and not walk["failed"] and written["fall_time"] is None
+    link = written["link"]
+    assert link["link"] == "process" and link["scheduling"].startswith(("SCHED_FIFO", "SCHED_OTHER"))
+    assert link["timing"]["cycles"] > 500 and link["timing"]["period_ms"]["p50"] == pytest.approx(2.0, abs=0.5)
+    assert summary["phases"] == written["phases"]

@@ -32,9 +32,10 @@ def _files(tmp_path: Path, spec: str, scenario: str = HOLD) -> tuple[Path, Path]
 
 
 def _outcomes(out: Path) -> dict:
-    """(method, cell, trial) -> the record without its wall time, read from results.jsonl."""
+    """(method, cell, trial) or, with sweeps, (method, cell, point, trial) -> the record without its wall time."""
     recs = [json.loads(line) for line in (out / RESULTS).read_text().splitlines()]
-    return {(r["method"], r["cell"], r["trial"]): {k: v for k, v in r.items() if k != "wall_s"} for r in recs}
+    return {(r["method"], r["cell"], r["trial"]) if r["point"] == "-" else (r["method"], r["cell"], r["point"], r["trial"]):
+            {k: v for k, v in r.items() if k != "wall_s"} for r in recs}
 
 
 def _run(tmp_path, spec, out, trials, workers=1):
@@ -53,6 +54,22 @@ BAD_SPECS = {
     "no methods": ("trials: 4\n", "methods: expected at least one"),
     "unknown key": (M + "trails: 4\n", "trails: unknown key"),
     "bad push range": (M + "push: {magnitude: [50, 0]}\n", "push.magnitude: expected [min, max]"),
+    "tag outside an entry": (M + "push: !RandomPush {magnitude: [0, 1]}\n", "push: expected a mapping of [min, max] ranges"),
+    "unknown disturbance tag": (M + "disturbances: [!Wind {speed: 3}]\n", "disturbances[0]: unknown tag !Wind"),
+    "bad entry value": (M + "disturbances: [!Payload {mass: -2}]\n", "disturbances[0].mass: expected a number in [0, inf]"),
+    "sweep of no field": (M + "sweeps: {p: {disturbance: !Payload {}, weight: [1]}}\n", "sweeps.p.weight: not a field of !Payload"),
+    "sweep of two fields": (M + "sweeps: {p: {disturbance: !Payload {}, mass: [1], com_offset: [0]}}\n",
+                            "sweeps.p: expected a mapping {disturbance: !Entry {...}, <field>: [values]} (one swept field)"),
+    "sweep value out of range": (M + "sweeps: {m: {disturbance: !MotorStrength {}, strength: [1, -0.5]}}\n",
+                                 "sweeps.m.disturbance.strength: expected 1 or 12 values >= 0, got [-0.5] (with strength = -0.5)"),
+    "fractional ticks": (M + "sweeps: {l: {disturbance: !Latency {}, actuation_ticks: [0, 1.5]}}\n",
+                         "sweeps.l.actuation_ticks: expected integers (ticks), got [0, 1.5]"),
+    "two entries of a kind": (M + "disturbances: [!Payload {mass: 1}]\nsweeps: {p: {disturbance: !RandomPayload {}, mass: [2]}}\n",
+                              "sweeps.p: with the scenario's entries, scenario: disturbances[2]: expected at most one payload entry"),
+    "latency above actions_per_plan": (M + "grid: {actions_per_plan: [2, 5], latency_ticks: [0, 3]}\n",
+                                       "grid.latency_ticks: expected values <= every actions_per_plan (2)"),
+    "latency + actions_per_plan > horizon": (M + "grid: {actions_per_plan: [15], latency_ticks: [2]}\n",
+                                             "grid.actions_per_plan: expected integers >= 1 and <= the horizon 14, got 15"),
 }
 
 
@@ -76,7 +93,7 @@ def test_bad_cli_numbers_exit_2(tmp_path, capsys):
 
 
 def test_repo_spec_loads_and_matches_the_issue():
-    from dynaflow_drake import scenario as sc
+    from dynaflow_drake.composition import scenario as sc
 
     spec_path = REPO_ROOT / "scenarios" / "montecarlo" / "push_recovery.yaml"
     import yaml
@@ -86,6 +103,67 @@ def test_repo_spec_loads_and_matches_the_issue():
     s = sc.load_scenario(REPO_ROOT / "scenarios" / "push_recovery.yaml")
     assert s.duration == 4.0 and s.failure == "push" and s.controller.actions_per_plan == 1  # 50 Hz at 0.02 s ticks
     assert s.commands[0].velocity == [1.0, 0.0, 0.0] and not s.disturbances
+
+
+def test_sweeps_grid_and_fingerprint():
+    from pydrake.common.yaml import yaml_load_data
+
+    from dynaflow_drake.composition import scenario as sc
+
+    old = parse_spec({"seed": 1, "methods": {"dynaflow": "x"}}, "old")
+    assert old.fingerprint() == {"seed": 1, "push": old.push} and [p.label for p in old.points()] == ["-"]
+    spec = parse_spec(yaml_load_data("""
+methods: {dynaflow: x, sa: y}
+grid: {actions_per_plan: [5], latency_ticks: [0, 1]}
+disturbances: [!RandomSensorNoise {gyro_std: [0.0, 0.1]}]
+sweeps:
+  payload: {disturbance: !RandomPayload {com_offset: [0.02, 0.0, 0.0]}, mass: [0, 2.5]}
+  link: {disturbance: !Latency {drop_probability: 0.1}, actuation_ticks: [0, 2]}
+""", private=True), "s")
+    assert [c.cell for c in spec.configs(False)] == ["apc=5,fs=1,lat=0", "apc=5,fs=1,lat=1"] * 2
+    points = spec.points()
+    assert [p.label for p in points] == ["payload=0", "payload=2.5", "link=0", "link=2"]
+    assert points[1].entry == sc.RandomPayload(mass=[2.5, 2.5], com_offset=[0.02, 0.0, 0.0])
+    assert points[3].entry == sc.Latency(actuation_ticks=2, drop_probability=0.1)
+    assert set(spec.fingerprint()) == {"seed", "push", "disturbances", "sweeps"}
+
+
+def test_ray_not_installed_is_one_line(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    scenario, mc = _files(tmp_path, STRONG)
+    assert main(["montecarlo", str(scenario), "--spec", str(mc), "--backend", "ray", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "dynaflow: error: --backend ray: the `ray` package is not installed (pip install 'dynaflow_drake[ray]')"
+    assert not (tmp_path / "o").exists()
+
+
+def test_sweep_curves_hold_pose(tmp_path, capsys):
+    spec = STRONG + "sweeps:\n  strength: {disturbance: !RandomMotorStrength {torque_limit: [0.8, 1.0]}, strength: [1.0, 0.3]}\n"
+    scenario, mc = _files(tmp_path, spec)
+    assert main(["montecarlo", str(scenario), "--spec", str(mc), "--trials", "5", "--workers", "2", "--out",
+                 str(tmp_path / "out"), "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    assert "point" in table and "strength=0.3" in table and "curves.png" in table
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    (series,) = summary["curves"]["strength"]["series"]
+    assert summary["curves"]["strength"]["values"] == [1.0, 0.3] and series["trials"] == [5, 5]
+    assert series["survived"][1] < series["survived"][0], "30 % motors should hold fewer pushes"
+    recs = _outcomes(tmp_path / "out")
+    for i in range(5):  # both points see trial i's push and seed
+        a, b = recs[("hold_pose", "-", "strength=1", i)], recs[("hold_pose", "-", "strength=0.3", i)]
+        assert a["push"] == b["push"] and a["seed"] == b["seed"] and (a["sweep"], b["value"]) == ("strength", 0.3)
+    assert (tmp_path / "out" / "curves.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_repo_robustness_study_spec_loads():
+    from dynaflow_drake.montecarlo.spec import load_spec
+
+    spec = load_spec(REPO_ROOT / "scenarios" / "montecarlo" / "robustness.yaml")
+    assert [s.name for s in spec.sweeps] == ["push", "sensor_noise", "latency", "motor_strength", "payload"]
+    assert set(spec.methods) == {"dynaflow", "sa"} and spec.push["magnitude"] == [0.0, 0.0]
+    assert len(spec.points()) == 21 and spec.points()[0].label == "push=0"
 
 
 def test_push_depends_only_on_seed_and_index():
@@ -191,4 +269,29 @@ def test_method_key_must_match_the_checkpoint(tmp_path, tiny_checkpoint, capsys)
     (tmp_path / "mc.yaml").write_text(f"methods: {{dynaflow: {tmp_path}}}\n")
     assert main(["montecarlo", str(REPO_ROOT / "scenarios" / "push_recovery.yaml"), "--spec", str(tmp_path / "mc.yaml"),
                  "--out", str(tmp_path / "out"), "--no-progress"]) == 2
-    assert "is not a checkpoint folder" in capsys.readouterr().err
+    assert "not a checkpoint (no checkpoint.json)" in capsys.readouterr().err
+
+
+def test_ray_task_finds_or_unpacks_the_shipped_checkpoint(tmp_path, monkeypatch):
+    from dynaflow_drake.montecarlo import ray_backend
+    from dynaflow_drake.montecarlo.runner import folder_digest
+
+    ckpt = REPO_ROOT / "models" / "checkpoints" / "sa_go1"
+    files = {p.name: p.read_bytes() for p in ckpt.iterdir() if p.is_file()}
+    fetched = []
+
+    class Store:  # stands in for ray: the object store holds the driver's files
+        @staticmethod
+        def get(ref):
+            fetched.append(ref)
+            return files
+
+    monkeypatch.setattr(ray_backend, "CACHE", tmp_path / "cache")
+    monkeypatch.setitem(ray_backend._WORKER, "checkpoints", {})
+    digest = folder_digest(ckpt)
+    assert ray_backend._local_checkpoint(Store, str(ckpt), digest, ["ref"]) == str(ckpt) and not fetched  # same node
+    elsewhere = str(tmp_path / "driver_only" / "sa_go1")  # a path this node does not have
+    local = ray_backend._local_checkpoint(Store, elsewhere, digest, ["ref"])
+    assert fetched == ["ref"] and local == str(tmp_path / "cache" / digest)
+    assert {p.name: p.read_bytes() for p in Path(local).iterdir() if p.name != ".complete"} == files
+    assert ray_backend._local_checkpoint(Store, elsewhere, digest, ["ref"]) == local and fetched == ["ref"]  # cached

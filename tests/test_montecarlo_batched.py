@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from dynaflow_drake import scenario as sc
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.cli import main
 from dynaflow_drake.montecarlo import batched
 from dynaflow_drake.montecarlo.runner import RESULTS
@@ -36,8 +36,8 @@ SPEC = (f"seed: 1\npush: {{magnitude: [0, 150], start_time: [0.5, 1.0], duration
 
 def _drake_trial(scenario, config, push, seed, planner=None):
     """States (K+1, 37), actions (K, 12) and summary of one trial run as a Drake diagram."""
-    from dynaflow_drake.station import build_diagram
-    from dynaflow_drake.systems.runner import simulate, summarize
+    from dynaflow_drake.composition.station import build_diagram
+    from dynaflow_drake.composition.runner import simulate, summarize
 
     built = build_diagram(batched.trial_scenario(scenario, config, push, seed), planner=planner, progress=False)
     result = simulate(built, progress=False)
@@ -79,10 +79,16 @@ def test_dynaflow_actions_and_trace_match_drake_with_latency():
     for b in range(3):
         X, U, s = _drake_trial(scenario, config, pushes[b], seeds[b], planner)
         assert s["survived"] and not U[0].any() and not r.actions[b, 0].any()  # latency 1: tick 0 holds
-        # Same noise, conditioning and plan indexing: what is left is MJX float32 vs MuJoCo C float64 state drift
-        # fed through the network (measured 1.7e-4 with the shipped model); a plan off by one tick differs by ~1e-1.
-        assert np.abs(U[:10] - r.actions[b, :10]).max() < 1e-3
-        assert np.abs(X[:, 2] - r.states[b, :, 2]).max() < 1e-3
+        # Same noise, conditioning and plan indexing: what is left is MJX float32 vs MuJoCo C float64 rounding, and
+        # XLA's float32 code (so its rounding) differs between CPU types. Over the first 20 ticks (0.4 s) that stays
+        # at rounding level (measured on an AMD EPYC: actions 1.2e-4, base height 3e-6 m; a plan off by one tick
+        # differs by ~1e-1). Later, contacts amplify it until plans differ (actions by up to ~0.8 after tick 30), so
+        # the claim for the whole trace is the one the Monte Carlo needs: base height within 1 cm (measured 4.3e-3 m
+        # here and on an Intel CPU), a small fraction of the >= 8 cm margin above the 0.15 m failure height, and the
+        # same survival.
+        assert np.abs(U[:20] - r.actions[b, :20]).max() < 1e-3
+        assert np.abs(X[:21, 2] - r.states[b, :21, 2]).max() < 1e-4
+        assert np.abs(X[:, 2] - r.states[b, :, 2]).max() < 0.01 and bool(r.survived[b]) == s["survived"]
 
 
 def test_cli_batched_agrees_with_drake_within_sampling_error(tmp_path, capsys):

@@ -7,7 +7,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
-from dynaflow_drake.systems.mujoco_plant import LOW_STATE, MujocoGo1Plant, action_to_low_cmd
+from dynaflow_drake.robot.low_level import LOW_STATE
+from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant, action_to_low_cmd
 
 
 def _simulate(cfg, seconds, action=None, low_cmd=None, wrench=None):

@@ -9,10 +9,10 @@ import pytest
 
 from dynaflow_drake import cli
 from dynaflow_drake.robot.config import REPO_ROOT
-from dynaflow_drake.scenario import load_scenario
+from dynaflow_drake.composition.scenario import load_scenario
 
 SCENARIOS = REPO_ROOT / "scenarios"
-CHECKPOINT = REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1_default"  # the main job's
+CHECKPOINT = REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1"  # the main job's
 SUMMARY_KEYS = {"survived", "duration", "distance", "lateral_deviation", "mean_forward_speed", "commanded_forward_speed",
                 "realtime_factor", "planner_latency_ms_p50", "planner_latency_ms_p95"}
 

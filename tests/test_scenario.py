@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from dynaflow_drake import scenario as sc
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import REPO_ROOT
 
@@ -58,7 +58,7 @@ def test_set_overrides_keep_the_rest_and_go_through_tagged_fields(tmp_path):
                                           "duration=1.5", "robot.observation.latency_ticks=1"])
     assert isinstance(s.controller, sc.DynaFlow)
     assert (s.controller.planner.flow_steps, s.controller.latency_ticks, s.duration) == (4, 2, 1.5)
-    assert s.controller.actions_per_plan == 5 and s.controller.planner.checkpoint.endswith("dynaflow_go1_default")
+    assert s.controller.actions_per_plan == 5 and s.controller.planner.checkpoint.endswith("dynaflow_go1")
     assert s.robot.observation.latency_ticks == 1
     s = sc.load_scenario(base, overrides=["controller=!HoldPose {}"], scenario_text="{duration: 2, random_seed: 7}")
     assert isinstance(s.controller, sc.HoldPose) and (s.duration, s.random_seed) == (2.0, 7)
@@ -118,7 +118,6 @@ def test_missing_files_are_named(tmp_path):
         sc.load_scenario(tmp_path / "absent.yaml")
 
 
-@pytest.mark.skipif(not sc.HARDWARE_AVAILABLE, reason="dynaflow_drake.hardware is not installed")
 def test_hardware_robot_is_a_tagged_variant():
     s = sc.load_scenario(scenario_text="{robot: !Go1Hardware {robot_port: 8008}, controller: !HoldPose {}}")
     assert type(s.robot).__name__ == "Go1Hardware" and s.robot.robot_port == 8008

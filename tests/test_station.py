@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_data
 
-from dynaflow_drake import scenario as sc
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot.config import GO1, REPO_ROOT
-from dynaflow_drake.station import build_diagram, make_station, realize_pushes
-from dynaflow_drake.systems import runner
+from dynaflow_drake.composition.station import build_diagram, make_station, realize_pushes
+from dynaflow_drake.composition import runner
 from dynaflow_drake.systems.command_source import Segment, command_at
 
 SIM_SCENARIOS = [p for p in sorted((REPO_ROOT / "scenarios").glob("*.yaml"))  # not the hardware ones

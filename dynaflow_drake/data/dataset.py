@@ -165,7 +165,8 @@ def load_dataset(path, cfg: Go1Config = GO1, check_model: bool = True) -> Datase
         return _load_directory(path, cfg, check_model)
     arrays = read_npz(path)
     if "meta" not in arrays:
-        raise UserInputError(f"{path}: missing array 'meta' (the metadata as a JSON string)")
+        raise UserInputError(f"{path}: missing array 'meta' (the metadata as a JSON string): a plain .npz of states? "
+                             f"convert it first: dynaflow data convert {path} --out CONVERTED.npz --gait trot")
     meta = _parse_meta(arrays.pop("meta"), path)
     check_arrays(arrays, str(path))
     check_meta(meta, str(path), cfg, check_model)

@@ -1,20 +1,24 @@
 """The Simulation Rollouts generator: an expert walks the Go1 in MJX under random commands.
 
-Each trajectory gets a gait (uniform over the requested gaits), a command (v_x, v_y, ω_z) drawn
-uniformly from the requested range clipped to the expert's declared range for that gait, and,
-with probability change_prob, a second command from a random step in the middle third of the
-trajectory on. The robot starts at the model's keyframe with small joint offsets, walks
-`warmup_seconds` under the first command (not recorded), then `seconds` are recorded.
+Each trajectory starts with a gait (uniform over the requested gaits) and a command (v_x, v_y, ω_z)
+drawn uniformly from the requested range clipped to the expert's declared range for that gait. Then,
+without a command period, with probability change_prob a second command takes over at a random step
+in the middle third of the recording; with a command period (A, B), a new command is drawn every U(A, B)
+seconds, and at each such resample the gait switches (to another requested gait) with probability
+gait_switch_prob. The robot starts at the model's keyframe with small joint offsets, walks
+`warmup_seconds` (not recorded), then `seconds` are recorded; with probability standing_start_prob a
+trajectory is recorded from the keyframe itself (t = 0).
 
 The expert and Φ's step (dynaflow_drake.physics.mjx_rollout.get_physics(cfg).step, MJX float32,
 the function Φ uses) are vmapped over a batch of trajectories and scanned over time under one jit.
 Every batch is one chunk file; a manifest records the finished chunks, so a killed run resumes
-where it stopped when the same command is run again. The plan (gait, commands, start state, the
-expert's initial carry) of trajectory i depends only on (seed, i).
+where it stopped when the same command is run again. The plan (gaits, commands, start state, first
+recorded step, the expert's initial carry) of trajectory i depends only on (seed, i).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import functools
 import json
@@ -52,41 +56,82 @@ def command_ranges(expert, spec: GenerationSpec) -> dict[str, tuple[list[float],
         if (lo > hi).any():
             raise UserInputError(f"command range: the request {list(spec.command_low)}..{list(spec.command_high)} does not overlap "
                                  f"expert {expert.name}'s range for {g} {list(declared[0])}..{list(declared[1])}")
+        if spec.gait_switch_prob > 0 and not (lo[0] <= spec.gait_switch_vx[1] and hi[0] >= spec.gait_switch_vx[0]):
+            raise UserInputError(f"--gait-switch-vx: {list(spec.gait_switch_vx)} does not overlap the v_x range of {g}, "
+                                 f"{[float(lo[0]), float(hi[0])]}")
         out[g] = (lo.tolist(), hi.tolist())
     return out
 
 
-def plan_trajectory(spec: GenerationSpec, ranges: dict, index: int, n_warm: int, n_steps: int, x_home: np.ndarray):
-    """(gait id, commands (n_warm + n_steps, 3), start state (37,)) of trajectory `index`, from (seed, index) only."""
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    """What is simulated for one trajectory: n_warm + n_steps steps, of which n_steps from `start` are recorded."""
+
+    gait: np.ndarray  # (n_warm + n_steps,) gait ids
+    commands: np.ndarray  # (n_warm + n_steps, 3)
+    x0: np.ndarray  # (37,) start state
+    start: int  # first recorded step: n_warm, or 0 for a recording from standing
+
+
+def plan_trajectory(spec: GenerationSpec, ranges: dict, index: int, n_warm: int, n_steps: int, x_home: np.ndarray,
+                    control_dt: float) -> Plan:
+    """The Plan of trajectory `index`, from (seed, index) only."""
     rng = np.random.default_rng([spec.seed, index])
-    gait = spec.gaits[rng.integers(len(spec.gaits))]
-    lo, hi = (np.asarray(r) for r in ranges[gait])
+    g = rng.integers(len(spec.gaits))
+    if spec.command_period is None:
+        gaits, commands = _single_change(spec, ranges, rng, g, n_warm, n_steps)
+    else:
+        gaits, commands = _piecewise(spec, ranges, rng, g, n_warm + n_steps, control_dt)
+    x0 = x_home.copy()
+    x0[S.JOINT_POS] += rng.uniform(-spec.init_noise, spec.init_noise, S.NU)
+    start = 0 if rng.random() < spec.standing_start_prob else n_warm  # drawn last: the draws above are as before
+    return Plan(np.array([gait_id(name) for name in spec.gaits], np.int32)[gaits], commands, x0, start)
+
+
+def _single_change(spec, ranges, rng, g, n_warm, n_steps):
+    lo, hi = (np.asarray(r) for r in ranges[spec.gaits[g]])
     first, second = rng.uniform(lo, hi), rng.uniform(lo, hi)
     switch = n_warm + rng.integers(n_steps // 3, max(2 * n_steps // 3, n_steps // 3 + 1))
     change = rng.random() < spec.change_prob
     commands = np.tile(first, (n_warm + n_steps, 1))
     if change:
         commands[switch:] = second
-    x0 = x_home.copy()
-    x0[S.JOINT_POS] += rng.uniform(-spec.init_noise, spec.init_noise, S.NU)
-    return gait_id(gait), commands, x0
+    return np.full(n_warm + n_steps, g), commands
+
+
+def _piecewise(spec, ranges, rng, g, n, control_dt):
+    """Per step (gait index into spec.gaits, command): a new command every U(A, B) s; at a resample, with
+    gait_switch_prob, another gait if the last command's v_x lies in gait_switch_vx (the new one is drawn in it too)."""
+    gaits, commands = np.empty(n, int), np.empty((n, 3))
+    (vx_lo, vx_hi), t = spec.gait_switch_vx, 0
+    while t < n:
+        lo, hi = (np.array(r) for r in ranges[spec.gaits[g]])
+        if (t > 0 and len(spec.gaits) > 1 and vx_lo <= commands[t - 1, 0] <= vx_hi
+                and rng.random() < spec.gait_switch_prob):
+            g = (g + rng.integers(1, len(spec.gaits))) % len(spec.gaits)  # uniform over the other gaits
+            lo, hi = (np.array(r) for r in ranges[spec.gaits[g]])
+            lo[0], hi[0] = max(lo[0], vx_lo), min(hi[0], vx_hi)
+        length = max(1, int(round(rng.uniform(*spec.command_period) / control_dt)))
+        gaits[t:t + length], commands[t:t + length] = g, rng.uniform(lo, hi)
+        t += length
+    return gaits, commands
 
 
 @functools.lru_cache(maxsize=8)
-def rollout_function(expert, cfg: Go1Config, n_warm: int):
-    """jit((x0 (B,37), commands (B,W+T,3), gait (B,), carry) -> (states (B,T,37), actions (B,T,12))) for this expert."""
+def rollout_function(expert, cfg: Go1Config):
+    """jit((x0 (B,37), commands (B,S,3), gait (B,S), carry) -> (states (B,S,37), actions (B,S,12))) for this expert."""
     from dynaflow_drake.physics.mjx_rollout import get_physics
 
     step = jax.vmap(get_physics(cfg, "float32").step)
 
     def run(x0, commands, gait, carry):
-        def body(state, command):
+        def body(state, inputs):
             carry, x = state
-            carry, u = expert.act(carry, x, command, gait)
+            carry, u = expert.act(carry, x, *inputs)
             return (carry, step(x, u)), (x, u)
 
-        _, (X, U) = jax.lax.scan(body, (carry, x0), jnp.swapaxes(commands, 0, 1))
-        return jnp.swapaxes(X, 0, 1)[:, n_warm:], jnp.swapaxes(U, 0, 1)[:, n_warm:]
+        _, (X, U) = jax.lax.scan(body, (carry, x0), (jnp.swapaxes(commands, 0, 1), jnp.swapaxes(gait, 0, 1)))
+        return jnp.swapaxes(X, 0, 1), jnp.swapaxes(U, 0, 1)
 
     return jax.jit(run)
 
@@ -102,32 +147,33 @@ def generate_chunk(expert, cfg: Go1Config, spec: GenerationSpec, ranges: dict, i
     """Arrays of trajectories `indices`, padded to spec.batch so every chunk reuses one compiled function."""
     n_warm, n_steps = spec.steps(cfg)
     home = keyframe_state(cfg)
-    plans = [plan_trajectory(spec, ranges, int(i), n_warm, n_steps, home) for i in indices]
+    plans = [plan_trajectory(spec, ranges, int(i), n_warm, n_steps, home, cfg.control_dt) for i in indices]
     pad = spec.batch - len(indices)
     plans += plans[-1:] * pad
     padded = np.concatenate([indices, np.repeat(indices[-1:], pad)])
-    gait = np.array([p[0] for p in plans], np.int32)
-    commands = np.stack([p[1] for p in plans]).astype(np.float32)
-    x0 = np.stack([p[2] for p in plans]).astype(np.float32)
-    run = rollout_function(expert, cfg, n_warm)
-    X, U = run(jnp.asarray(x0), jnp.asarray(commands), jnp.asarray(gait), initial_carry(expert, spec.seed, padded))
+    gait = np.stack([p.gait for p in plans])
+    commands = np.stack([p.commands for p in plans]).astype(np.float32)
+    x0 = np.stack([p.x0 for p in plans]).astype(np.float32)
+    X, U = rollout_function(expert, cfg)(jnp.asarray(x0), jnp.asarray(commands), jnp.asarray(gait), initial_carry(expert, spec.seed, padded))
     k = len(indices)
-    return {"states": np.asarray(X[:k], np.float32), "commands": commands[:k, n_warm:], "gait": np.repeat(gait[:k, None], n_steps, 1),
-            "actions": np.asarray(U[:k], np.float32)}
+    rows, steps = np.arange(k)[:, None], np.array([p.start for p in plans[:k]])[:, None] + np.arange(n_steps)
+    return {"states": np.asarray(X, np.float32)[rows, steps], "commands": commands[rows, steps], "gait": gait[rows, steps],
+            "actions": np.asarray(U, np.float32)[rows, steps]}
 
 
-def generate(out, spec: GenerationSpec, cfg: Go1Config, progress: bool = True) -> Path:
-    """Generate (or resume) the dataset at `out`: a chunk directory, or one .npz if out ends in .npz. Returns out."""
-    from dynaflow_drake.expert import get_expert
+def generate(out, spec: GenerationSpec, cfg: Go1Config, expert, progress: bool = True) -> Path:
+    """Generate (or resume) the dataset at `out`: a chunk directory, or one .npz if out ends in .npz. Returns out.
 
+    `expert`: the policy (`dynaflow_drake.expert.get_expert`) that spec.expert names; the caller builds it, so the
+    data layer does not depend on the expert package."""
     out = Path(out)
-    expert = get_expert(spec.expert, cfg)
     spec.check(expert)
     ranges = command_ranges(expert, spec)
     n_warm, n_steps = spec.steps(cfg)
     work = out.with_name(out.name + ".parts") if out.suffix == ".npz" else out
     if work != out and out.exists():
-        if _npz_generation(out) != spec.to_dict():
+        stored = _npz_generation(out)
+        if stored is None or spec.differences(stored):
             raise UserInputError(f"{out}: exists and was not made by this generation; pick a new --out or remove it")
         return out
     manifest = _start_or_resume(work, spec, cfg, expert, ranges, n_steps)
@@ -156,8 +202,8 @@ def generate(out, spec: GenerationSpec, cfg: Go1Config, progress: bool = True) -
 def _start_or_resume(work: Path, spec: GenerationSpec, cfg: Go1Config, expert, ranges: dict, n_steps: int) -> dict:
     if (work / "manifest.json").is_file():
         manifest = read_manifest(work)
-        if manifest.get("spec") != spec.to_dict():
-            diff = sorted(k for k, v in spec.to_dict().items() if manifest.get("spec", {}).get(k) != v)
+        diff = spec.differences(manifest.get("spec"))
+        if diff:
             raise UserInputError(f"{work}: holds a generation with other settings ({', '.join(diff)}); "
                                  "rerun with the same arguments to resume, or pick a new --out")
         return manifest

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from dynaflow_drake.data.command_gap import THRESHOLD, body_velocity, informative_fraction
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.data.dataset import Dataset, dataset_hash
 from dynaflow_drake.data.feasibility import replay_report
 from dynaflow_drake.data.metrics import fell, tracking_error
+from dynaflow_drake.data.verdict import dataset_verdict
+from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
 COMMAND_NAMES = ("v_x", "v_y", "omega_z")
@@ -15,8 +18,11 @@ COMMAND_NAMES = ("v_x", "v_y", "omega_z")
 
 def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 16, smooth_seconds: float = 0.5,
                  seed: int = 0, progress: bool = False) -> dict:
-    """Counts, durations, per-gait fall rate and tracking error, command ranges and (if replay > 0) replay errors.
+    """Counts, durations, per-gait fall rate and tracking error, command ranges, command-informative windows,
+    state coverage and (if replay > 0) replay errors.
 
+    Per gait (fall rate, tracking) goes by each trajectory's first gait; coverage by the gait of each step.
+    Windows (informative fraction, gait switches) are those of `horizon` steps, as in training.
     Tracking error: mean |v̄ - c| over the trajectories that did not fall, v̄ the heading-frame velocity
     averaged over smooth_seconds. Replay: `replay` trajectories drawn at random (seed), all if fewer.
     """
@@ -38,15 +44,40 @@ def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 1
         "per_gait": per_gait,
         "commands": {n: [float(ds.commands[..., i].min()), float(ds.commands[..., i].max())] for i, n in enumerate(COMMAND_NAMES)},
         "tracking_smooth_seconds": smooth_seconds,
+        "command_informative": {"fraction": informative_fraction(ds.states, ds.commands, horizon), "threshold": THRESHOLD,
+                                "horizon": horizon},
+        "coverage": coverage(ds, horizon),
         "dataset_hash": dataset_hash(ds),
         "meta": {k: ds.meta.get(k) for k in ("format_version", "source", "expert", "precision", "seed", "created_at", "model_hash", "simulator")},
     }
+    idx = None
     if replay and ds.actions is not None:
         rng = np.random.default_rng(seed)
         k = ds.n_trajectories if replay < 0 else min(replay, ds.n_trajectories)
         idx = np.sort(rng.choice(ds.n_trajectories, k, replace=False))
         info["feasibility"] = replay_report(ds, idx, cfg, min(horizon, ds.n_steps - 1), progress=progress)
+    info["verdict"] = dataset_verdict(ds, cfg, info.get("feasibility"), idx)
     return info
+
+
+def coverage(ds: Dataset, horizon: int) -> dict:
+    """State coverage: per gait (of each step), percentiles of the body-frame v_x, |v_y|, |ω_z| and base tilt;
+    the fraction of H-step windows that contain a gait switch and of trajectories that start at rest."""
+    v = body_velocity(ds.states.astype(np.float64))
+    tilt = np.degrees(np.arccos(np.clip(S.base_up_z(ds.states.astype(np.float64)), -1.0, 1.0)))
+    pct = lambda a: dict(zip(("p5", "p50", "p95"), map(float, np.percentile(a, [5, 50, 95]))))
+    per_gait = {}
+    for gid in np.unique(ds.gait):
+        m = ds.gait == gid
+        per_gait[GAITS[gid]] = {"steps": float(m.mean()), "v_x": pct(v[..., 0][m]), "abs_v_y": pct(np.abs(v[..., 1][m])),
+                                "abs_omega_z": pct(np.abs(v[..., 2][m])), "tilt_deg": pct(tilt[m])}
+    n = ds.n_steps - horizon
+    switch = np.concatenate([np.zeros((ds.n_trajectories, 1), bool), ds.gait[:, 1:] != ds.gait[:, :-1]], axis=1)
+    in_window = np.cumsum(switch, axis=1)  # a window t holds a switch if one happens at steps t+1 … t+H
+    windows = (in_window[:, horizon:horizon + n] - in_window[:, :n]) > 0 if n > 0 else np.zeros((0,), bool)
+    at_rest = np.abs(ds.states[:, 0, S.BASE_LINVEL.start:]).max(axis=-1) < 1e-6
+    return {"per_gait": per_gait, "gait_switch_windows": float(windows.mean()) if windows.size else float("nan"),
+            "trajectories_with_gait_switch": float(switch.any(axis=1).mean()), "starts_at_rest": float(at_rest.mean())}
 
 
 def format_info(info: dict, path: str) -> str:
@@ -60,12 +91,24 @@ def format_info(info: dict, path: str) -> str:
         f"({info['seconds_per_trajectory']:.2f} s each, {info['hours']:.2f} h), actions: {'yes' if info['has_actions'] else 'no'}",
         "  commands: " + ", ".join(f"{n} [{lo:+.2f}, {hi:+.2f}]" for n, (lo, hi) in info["commands"].items()),
         f"  fall rate {100 * info['fall_rate']:.1f} %",
-        f"  {'gait':<8}{'trajectories':>13}{'fall %':>8}   tracking error (smoothed {info['tracking_smooth_seconds']} s): v_x, v_y, omega_z",
+        f"  {'gait':<8}{'trajectories':>13}{'fall %':>8}   (by first gait) tracking error (smoothed {info['tracking_smooth_seconds']} s): v_x, v_y, omega_z",
     ]
     for g, row in info["per_gait"].items():
         e = row["tracking_error"]
         lines.append(f"  {g:<8}{row['trajectories']:>13}{100 * row['fall_rate']:>8.1f}   "
                      f"{e['v_x']:.3f} m/s, {e['v_y']:.3f} m/s, {e['omega_z']:.3f} rad/s")
+    ci, cov = info["command_informative"], info["coverage"]
+    lines += [
+        f"  command-informative windows (|command - body velocity of x0| > {ci['threshold']} in v_x, v_y or omega_z, "
+        f"H={ci['horizon']}): {100 * ci['fraction']:.1f} %",
+        f"  coverage: {100 * cov['gait_switch_windows']:.1f} % of windows and {100 * cov['trajectories_with_gait_switch']:.1f} % "
+        f"of trajectories hold a gait switch; {100 * cov['starts_at_rest']:.1f} % of trajectories start at rest",
+        f"  {'gait':<8}{'steps %':>8}   body v_x p5/p50/p95 (m/s)   |v_y| p95   |omega_z| p95   tilt p50/p95 (deg)",
+    ]
+    for g, c in cov["per_gait"].items():
+        vx, t = c["v_x"], c["tilt_deg"]
+        lines.append(f"  {g:<8}{100 * c['steps']:>8.1f}   {vx['p5']:+.2f} / {vx['p50']:+.2f} / {vx['p95']:+.2f}"
+                     f"{c['abs_v_y']['p95']:>15.2f}{c['abs_omega_z']['p95']:>16.2f}   {t['p50']:.1f} / {t['p95']:.1f}")
     if "feasibility" in info:
         f = info["feasibility"]
         o, c, w = f["one_step"], f["one_step_mujoco_c_float64"], f["window"]
@@ -76,4 +119,5 @@ def format_info(info: dict, path: str) -> str:
             f"    H={w['horizon']} open-loop window ({w['windows']} windows): mean {w['mean']:.2e}, max {w['max']:.2e}, "
             f"mean at step H {w['mean_by_step'][-1]:.2e}",
         ]
+    lines.append(f"  verdict: {info['verdict']['text']}")
     return "\n".join(lines)

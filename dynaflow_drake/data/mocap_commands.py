@@ -23,7 +23,7 @@ def register(subparsers, bench) -> None:
 
 
 def add_retarget_arguments(p) -> None:
-    p.add_argument("markers", type=Path, help="marker file, e.g. /work/shared/data/mocap/dog_run01_joint_pos.txt")
+    p.add_argument("markers", type=Path, help="marker file, e.g. mocap/dog_run01_joint_pos.txt (the dog clips of motion_imitation, retarget_motion/data)")
     p.add_argument("--out", type=Path, required=True, help="output dataset (.npz)")
     p.add_argument("--start", type=int, help="first marker frame (default 0)")
     p.add_argument("--end", type=int, help="marker frame after the last one (exclusive; default: the file's end)")
@@ -87,7 +87,8 @@ def add_info_arguments(p) -> None:
 
 def run_info(args) -> int:
     from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.mocap_diagnostics import mocap_diagnostics, plot_diagnostics
+    from dynaflow_drake.data.mocap_diagnostics import plot_diagnostics
+    from dynaflow_drake.eval.mocap import mocap_diagnostics
     from dynaflow_drake.robot.config import GO1
 
     ds = load_dataset(args.path, GO1, check_model=not args.no_check_model)

@@ -1,10 +1,11 @@
-"""CLI `dynaflow evaluate`: the SAE/TRE benchmark of checkpoints on the same held-out windows and noise.
+"""CLI `dynaflow evaluate` and `dynaflow table`: the SAE/TRE benchmark of methods on the same held-out windows and noise.
 
-Every checkpoint plans from the same n held-out (x0, c) of the dataset (or of all its trajectories,
-`--windows all`) with the same fixed initial
-Gaussian sample; SAE is computed over all H transitions of every plan (x0 -> first state included),
-TRE per plan against the reference window; K plans per entry are also tracked in simulation.
-Writes results.json (statistics and the protocol), metrics.npz (the values), sae_tre.png and tracking.png.
+Every method (dynaflow_drake.eval.methods: a checkpoint's own method via `--checkpoint`, or any kind,
+baselines included, via `--method`) plans from the same n held-out (x0, c) of the dataset (or of all
+its trajectories, `--windows all`) with the same fixed initial Gaussian sample; SAE is computed over
+all H transitions of every plan (x0 -> first state included), TRE per plan against the reference
+window; K plans per entry are also tracked in simulation. Writes results.json (statistics and the
+protocol), metrics.npz (the values), sae_tre.png and tracking.png; `dynaflow table` also table.md.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
 
+from dynaflow_drake.eval.methods import PHI_RULE, MethodSpec
+
 DATA_LABEL = "Data"
 CHECKPOINT_RULE = ("the EMA weights of the checkpoint each directory holds (its checkpoint.json 'step'; the trainer "
                    "keeps only its latest save, so this is the final checkpoint of the run, not one chosen by a score)")
@@ -22,18 +25,33 @@ SPLIT_KEYS = ("held_out_fraction", "seed", "horizon")
 WINDOW_RULES = {"held-out": "n windows drawn uniformly (with replacement) from the held-out trajectories of the checkpoints' split",
                 "all": "n windows drawn uniformly (with replacement) from every trajectory of the dataset"}
 WINDOW_SOURCES = tuple(WINDOW_RULES)
-PHI_RULE = "DynaFlow states and SA-Rollout: Φ in MuJoCo C (float64) on a CPU, MJX (float32) on an accelerator, as the planner"
 
 
 def register(subparsers, bench) -> None:
-    ev = subparsers.add_parser("evaluate", help="SAE/TRE benchmark of checkpoints on held-out windows (results.json, box plot, tracking)")
+    from dynaflow_drake.baselines import commands as baselines_commands
+    from dynaflow_drake.eval import tables
+
+    ev = subparsers.add_parser("evaluate", help="SAE/TRE benchmark of methods on held-out windows (results.json, box plot, tracking)")
+    ev.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
+                    help="a checkpoint directory and its label, sampled with its own method (repeat); an 'sa' checkpoint "
+                         "gives NAME-State and NAME-Rollout")
+    ev.add_argument("--method", action="append", default=[], metavar="NAME=KIND:CHECKPOINT[,key=value...]",
+                    help="any method of dynaflow_drake.eval.methods.KINDS on a checkpoint (repeat), e.g. "
+                         "Guidance=guidance:runs/vanilla,scale=0.01 or Projection=projection:runs/vanilla")
+    add_protocol_arguments(ev)
+    ev.set_defaults(func=_evaluate)
+    tables.register(subparsers)
+    baselines_commands.register(subparsers, bench)
+
+
+def add_protocol_arguments(ev, windows: str = "held-out") -> None:
+    """The options `dynaflow evaluate` and `dynaflow table` share."""
     ev.add_argument("--dataset", type=Path, required=True, help="the dataset the checkpoints were trained on")
-    ev.add_argument("--checkpoint", action="append", required=True, metavar="NAME=PATH",
-                    help="a checkpoint directory and its label (repeat per method); an 'sa' checkpoint gives NAME-State and NAME-Rollout")
+    ev.add_argument("--id-model", type=Path, help="inverse-dynamics checkpoint (`dynaflow train-id`) for guidance and tracker")
     ev.add_argument("--out", type=Path, required=True, help="folder for results.json, metrics.npz, sae_tre.png, tracking.png")
     ev.add_argument("--n", type=int, default=256, help="held-out windows (plans per method)")
     ev.add_argument("--seed", type=int, default=0, help="seed of the window draw")
-    ev.add_argument("--windows", choices=WINDOW_SOURCES, default="held-out",
+    ev.add_argument("--windows", choices=WINDOW_SOURCES, default=windows,
                     help="draw from the checkpoints' held-out trajectories, or from all (a single-clip dataset has no held-out part)")
     ev.add_argument("--noise-seed", type=int, help="seed of the fixed initial Gaussian sample shared by all methods (default: --seed)")
     ev.add_argument("--flow-steps", type=int, default=1, help="Euler steps of the flow ODE")
@@ -46,7 +64,6 @@ def register(subparsers, bench) -> None:
     ev.add_argument("--allow-dataset-mismatch", action="store_true",
                     help="evaluate checkpoints trained on another dataset (recorded; their held-out split is then not held out)")
     ev.add_argument("--log-y", action="store_true", help="log-scale axes in the box plot")
-    ev.set_defaults(func=_evaluate)
 
 
 def parse_checkpoints(specs: list[str]) -> dict[str, Path]:
@@ -63,12 +80,31 @@ def parse_checkpoints(specs: list[str]) -> dict[str, Path]:
     return out
 
 
-def _evaluate(args) -> int:
+def parse_methods(checkpoints: list[str], methods: list[str]) -> dict[str, MethodSpec]:
+    """The entries of `--checkpoint` and `--method` options, in order, with one-line errors for clashing labels."""
+    from dynaflow_drake.eval.methods import methods_from_checkpoints, parse_method
+
+    out = methods_from_checkpoints(parse_checkpoints(checkpoints))
+    for spec in methods:
+        label, method = parse_method(spec)
+        if label in out or label == DATA_LABEL:
+            raise UserInputError(f"--method: name {label!r} is {'reserved' if label == DATA_LABEL else 'given twice'}; pick distinct names")
+        out[label] = method
+    if not out:
+        raise UserInputError("expected at least one --checkpoint NAME=PATH or --method NAME=KIND:CHECKPOINT")
+    return out
+
+
+def run_from_args(args, methods: dict[str, MethodSpec]) -> dict:
+    """evaluate() with the shared protocol options of `args`."""
     solver = {k: v for k, v in (("iterations", args.sae_iterations), ("damping", args.sae_damping), ("tol", args.sae_tol)) if v is not None}
-    results = evaluate(args.dataset, parse_checkpoints(args.checkpoint), args.out, n=args.n, seed=args.seed,
-                       windows_from=args.windows, noise_seed=args.noise_seed, flow_steps=args.flow_steps, solver=solver,
-                       sae_batch=args.sae_batch, tracking=args.tracking, allow_dataset_mismatch=args.allow_dataset_mismatch,
-                       log_y=args.log_y)
+    return evaluate(args.dataset, methods, args.out, n=args.n, seed=args.seed, windows_from=args.windows, noise_seed=args.noise_seed,
+                    flow_steps=args.flow_steps, solver=solver, sae_batch=args.sae_batch, tracking=args.tracking,
+                    allow_dataset_mismatch=args.allow_dataset_mismatch, log_y=args.log_y, id_model=args.id_model)
+
+
+def _evaluate(args) -> int:
+    results = run_from_args(args, parse_methods(args.checkpoint, args.method))
     print(_table(results))
     print(f"results: {Path(args.out) / 'results.json'}")
     return 0
@@ -88,12 +124,20 @@ def _table(results: dict) -> str:
     return "\n".join(rows)
 
 
-def _checkpoint_info(checkpoints: dict[str, Path]) -> dict[str, dict]:
+def _checkpoint_info(methods: dict[str, MethodSpec]) -> dict[str, dict]:
+    """Per checkpoint (by its report name): path, method, step, hashes, split, training config."""
     from dynaflow_drake.flow.checkpoint import read_manifest
 
     info = {}
-    for name, path in checkpoints.items():
+    for spec in methods.values():
+        name, path = spec.source, spec.checkpoint
+        if name in info:
+            if Path(info[name]["path"]) != Path(path):
+                raise UserInputError(f"checkpoint name {name!r} stands for two paths ({info[name]['path']}, {path})")
+            continue
         meta = read_manifest(path)
+        if meta.get("kind", "dynaflow_flow_model") != "dynaflow_flow_model":
+            raise UserInputError(f"{path}: a {meta['kind']} checkpoint, not a flow model (pass an inverse-dynamics one as --id-model)")
         tc = meta["train_config"]
         info[name] = {"path": str(path), "method": tc["method"], "step": meta["step"], "train_steps": tc["steps"],
                       "complete": meta["step"] >= tc["steps"], "param_count": meta.get("param_count"),
@@ -102,14 +146,16 @@ def _checkpoint_info(checkpoints: dict[str, Path]) -> dict[str, dict]:
     return info
 
 
-def _check_consistent(info: dict[str, dict], data_hash: str, allow_dataset_mismatch: bool) -> None:
-    """All checkpoints must share the robot model and the held-out split, and (unless allowed) the dataset."""
+def _check_consistent(info: dict[str, dict], data_hash: str, allow_dataset_mismatch: bool, windows_from: str = "held-out") -> None:
+    """All checkpoints must share the robot model and the held-out split (with --windows all: the horizon), and
+    (unless allowed) the dataset."""
     names = list(info)
     first = info[names[0]]
+    shared = (lambda i: i["split"]) if windows_from == "held-out" else (lambda i: {"horizon": i["split"]["horizon"]})
     for name in names[1:]:
-        for key in ("model_hash", "split"):
-            if info[name][key] != first[key]:
-                raise UserInputError(f"--checkpoint {name}: {key} {info[name][key]} differs from {names[0]}'s {first[key]}; "
+        for key, value in (("model_hash", lambda i: i["model_hash"]), ("split", shared)):
+            if value(info[name]) != value(first):
+                raise UserInputError(f"--checkpoint {name}: {key} {value(info[name])} differs from {names[0]}'s {value(first)}; "
                                      "methods must share the robot model and the held-out split to be compared")
     for name, i in info.items():
         if i["dataset_hash"] != data_hash and not allow_dataset_mismatch:
@@ -122,7 +168,7 @@ def _draw_windows(dataset: Path, ds, train_config, n: int, seed: int, source: st
     import jax
     import numpy as np
 
-    from dynaflow_drake.data.windows import split_by_trajectory
+    from dynaflow_drake.data.split import split_by_trajectory
     from dynaflow_drake.flow import batches
     from dynaflow_drake.flow.evaluation import held_out_windows
 
@@ -138,47 +184,30 @@ def _draw_windows(dataset: Path, ds, train_config, n: int, seed: int, source: st
     return {k: np.asarray(v) for k, v in batches.sample_windows(arrays, jax.random.PRNGKey(seed), n, train_config.horizon).items()}
 
 
-def _phi(cfg):
-    """Φ(x0 (B,37), U (B,H,12)) -> (B,H,37) as the planner rolls DynaFlow out: MuJoCo C on a CPU, MJX on an accelerator."""
-    import jax
-    import numpy as np
-
-    from dynaflow_drake.physics.mjx_rollout import jitted_rollout
-    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
-
-    if jax.default_backend() == "cpu":
-        sim = MujocoRollout(cfg)
-        return lambda x0, U: sim.rollout(np.asarray(x0, np.float64), np.asarray(U, np.float64))
-    rollout = jitted_rollout(cfg, "float32", True)
-    return lambda x0, U: np.asarray(rollout(np.asarray(x0, np.float32), np.asarray(U, np.float32)))
-
-
-def _sample_entries(info, windows: dict, n: int, noise_seed: int, flow_steps: int, progress: bool):
-    """label -> {"states", "actions" (None for vanilla), "checkpoint", "variant"} per checkpoint (two entries for 'sa'); also the robot config."""
+def _sample_entries(methods: dict[str, MethodSpec], windows: dict, n: int, noise_seed: int, flow_steps: int,
+                    id_model: Path | None, progress: bool):
+    """label -> {"states", "actions" (None where the method has none), "checkpoint", "variant", "method"}; also the robot config."""
     from tqdm import tqdm
 
-    from dynaflow_drake.flow.planner import load_planner
+    from dynaflow_drake.eval.methods import Context, Sampler
 
-    entries, cfg = {}, None
-    for name, i in tqdm(info.items(), desc="sampling", unit="checkpoint", disable=not progress):
-        planner = load_planner(i["path"], flow_steps=flow_steps, fixed_noise_seed=noise_seed, batch=n)
-        cfg = planner.cfg
-        states, actions = planner.plan_batch(windows["x0"], windows["cond"])
-        if planner.method == "sa":
-            rolled = _phi(cfg)(windows["x0"], actions)
-            entries[f"{name}-State"] = {"states": states, "actions": actions, "checkpoint": name, "variant": "predicted states"}
-            entries[f"{name}-Rollout"] = {"states": rolled, "actions": actions, "checkpoint": name, "variant": "Φ(x0, predicted actions)"}
-        else:
-            variant = "Φ(x0, predicted actions)" if planner.method == "dynaflow" else "predicted states"
-            entries[name] = {"states": states, "actions": actions, "checkpoint": name, "variant": variant}
-        del planner
-    return entries, cfg
+    ctx, entries, timings, cfg = Context(n, flow_steps, id_model), {}, {}, None
+    for label, spec in tqdm(methods.items(), desc="sampling", unit="method", disable=not progress):
+        t = time.perf_counter()
+        sampler = Sampler(label, spec, ctx)
+        cfg = sampler.cfg
+        states, actions = sampler.sample(windows["x0"], windows["cond"], noise_seed)
+        entries[label] = {"states": states, "actions": actions, "checkpoint": spec.source, "variant": sampler.variant(),
+                          "method": sampler.describe()}
+        timings[label] = time.perf_counter() - t
+    return entries, cfg, timings
 
 
-def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 256, seed: int = 0, windows_from: str = "held-out",
+def evaluate(dataset: Path, methods: dict[str, MethodSpec], out: Path, n: int = 256, seed: int = 0, windows_from: str = "held-out",
              noise_seed: int | None = None, flow_steps: int = 1, solver: dict | None = None, sae_batch: int = 4096,
-             tracking: int = 4, allow_dataset_mismatch: bool = False, log_y: bool = False, progress: bool = True) -> dict:
-    """Run the benchmark and write the report into `out`; returns the results dict (also results.json)."""
+             tracking: int = 4, allow_dataset_mismatch: bool = False, log_y: bool = False, progress: bool = True,
+             id_model: Path | None = None) -> dict:
+    """Run the benchmark of `methods` (label -> MethodSpec) and write the report into `out`; returns the results dict (also results.json)."""
     import numpy as np
     from tqdm import tqdm
 
@@ -194,22 +223,23 @@ def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 25
             raise UserInputError(f"{key}: expected >= {low}, got {value}")
     if tracking > n:
         raise UserInputError(f"--tracking: expected at most --n ({n}) plans, got {tracking}")
-    if not checkpoints:
-        raise UserInputError("--checkpoint: expected at least one NAME=PATH")
+    if not methods:
+        raise UserInputError("expected at least one method (--checkpoint NAME=PATH or --method NAME=KIND:CHECKPOINT)")
     settings = sae_mod.solver_settings(**(solver or {}))
     accepted = inspect.signature(sae_mod.solve_inverse_dynamics).parameters
     solver_kwargs = {k: v for k, v in settings.items() if k in accepted and k != "batch"}  # the recorded settings are the ones used
     timings, t0 = {}, time.perf_counter()
 
-    info = _checkpoint_info(checkpoints)
+    info = _checkpoint_info(methods)
     ds = load_dataset(dataset)
     data_hash = dataset_hash(ds)
-    _check_consistent(info, data_hash, allow_dataset_mismatch)
+    _check_consistent(info, data_hash, allow_dataset_mismatch, windows_from)
     train_config = TrainConfig.from_dict(next(iter(info.values()))["train_config"])
     windows = _draw_windows(dataset, ds, train_config, n, seed, windows_from)
     del ds
-    entries, cfg = _sample_entries(info, windows, n, noise_seed, flow_steps, progress)
-    entries = {DATA_LABEL: {"states": windows["X1"], "actions": windows.get("U"), "checkpoint": None, "variant": "reference windows"}, **entries}
+    entries, cfg, timings["sampling_per_method"] = _sample_entries(methods, windows, n, noise_seed, flow_steps, id_model, progress)
+    entries = {DATA_LABEL: {"states": windows["X1"], "actions": windows.get("U"), "checkpoint": None, "variant": "reference windows",
+                            "method": None}, **entries}
     timings["sampling"] = time.perf_counter() - t0
 
     t = time.perf_counter()
@@ -220,7 +250,7 @@ def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 25
         tre_values = None if is_data else tre(windows["X1"], e["states"])
         compared = {} if is_data else {"tre_groups": tre_by_group(windows["X1"], e["states"]),
                                        "speed_bias": speed_bias(windows["X1"], e["states"])}
-        blocks[label] = {"checkpoint": e["checkpoint"], "variant": e["variant"],
+        blocks[label] = {"checkpoint": e["checkpoint"], "variant": e["variant"], "method": e["method"],
                          **report.entry_metrics(sae_values, groups, tre_values, **compared)}
         arrays[f"{label}/sae"] = sae_values
         arrays[f"{label}/states"] = np.asarray(e["states"], np.float32)
@@ -260,6 +290,7 @@ def evaluate(dataset: Path, checkpoints: dict[str, Path], out: Path, n: int = 25
             "windows": windows_from, "windows_rule": WINDOW_RULES[windows_from],
             "checkpoint_selection": CHECKPOINT_RULE,
             "checkpoints": info,
+            "id_model": None if id_model is None else str(id_model),
             "allow_dataset_mismatch": allow_dataset_mismatch,
             "sae": {"transitions": "all H per plan: x0 -> X[0], X[i] -> X[i+1]", "headline_norm": "L2 over the raw 37-d state",
                     "by_group": "L2 norm of the same residual restricted to each group of dynaflow_drake.robot.state.GROUPS",

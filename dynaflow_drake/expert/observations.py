@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
+from dynaflow_drake.physics.mjx_import import mjx
 
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.errors import UserInputError

@@ -56,10 +56,3 @@ def sample_windows(arrays: dict, key, batch: int, horizon: int) -> dict:
     n = jax.random.randint(kn, (batch,), 0, N)
     t = jax.random.randint(kt, (batch,), 0, T - horizon)
     return windows_at(arrays, n, t, horizon)
-
-
-def all_windows(arrays: dict, horizon: int, stride: int = 1) -> dict:
-    """Every window with start times 0, stride, ... (for evaluation), as numpy-friendly jnp arrays."""
-    N, T = arrays["states"].shape[:2]
-    n, t = np.meshgrid(np.arange(N), np.arange(0, T - horizon, stride), indexing="ij")
-    return windows_at(arrays, jnp.asarray(n.ravel()), jnp.asarray(t.ravel()), horizon)

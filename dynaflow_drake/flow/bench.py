@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import time
 import types
 
@@ -9,6 +11,8 @@ import jax
 import numpy as np
 
 from dynaflow_drake.machine import machine_info
+
+PAPER_WINDOWS = 25_000 * 1024  # the paper's training budget: 25k steps at batch 1024
 
 
 def _synthetic_arrays(cfg, n: int = 8, T: int = 64) -> dict:
@@ -27,16 +31,18 @@ def _synthetic_arrays(cfg, n: int = 8, T: int = 64) -> dict:
     return batches.device_arrays(ds, np.arange(n), cfg.horizon)
 
 
-def bench_train(config_spec: str, method: str, batch_size: int, steps: int) -> dict:
-    """Steps/s of the compiled training step (after compile) on all local devices."""
+def bench_train(config_spec: str, method: str, batch_size: int | None, steps: int, lock: str | None = None) -> dict:
+    """Step time, windows/s, compile time and peak device memory of the compiled training step on all local devices,
+    and the minutes the paper's 25.6 M windows would take at that rate (compile included); batch_size None: the config's."""
     import dataclasses
 
     from dynaflow_drake.flow.config import TrainConfig
     from dynaflow_drake.flow.dit import count_params
-    from dynaflow_drake.flow.train import Trainer
+    from dynaflow_drake.flow.train import Trainer, peak_device_bytes
     from dynaflow_drake.robot.config import GO1
 
-    config = dataclasses.replace(TrainConfig.load(config_spec), method=method, batch_size=batch_size)
+    config = TrainConfig.load(config_spec)
+    config = dataclasses.replace(config, method=method, batch_size=batch_size or config.batch_size)
     trainer = Trainer.create(config, _synthetic_arrays(GO1))
     update = trainer.compiled_step()
     key = jax.random.PRNGKey(0)
@@ -44,14 +50,34 @@ def bench_train(config_spec: str, method: str, batch_size: int, steps: int) -> d
     trainer.state, m = update(trainer.state, trainer.arrays, key)
     jax.block_until_ready(m)
     compile_s = time.perf_counter() - t
-    t = time.perf_counter()
-    for i in range(steps):
-        trainer.state, m = update(trainer.state, trainer.arrays, jax.random.fold_in(key, i))
-    jax.block_until_ready(m)
-    dt = (time.perf_counter() - t) / steps
-    return {"method": method, "batch_size": batch_size, "param_count": count_params(trainer.state["params"]),
-            "devices": jax.device_count(), "step_ms": 1e3 * dt, "steps_per_s": 1 / dt, "compile_s": compile_s,
+    with _exclusive(lock):
+        t = time.perf_counter()
+        for i in range(steps):
+            trainer.state, m = update(trainer.state, trainer.arrays, jax.random.fold_in(key, i))
+        jax.block_until_ready(m)
+        dt = (time.perf_counter() - t) / steps
+    windows_per_s = config.batch_size / dt
+    return {"config": config_spec, "method": method, "batch_size": config.batch_size,
+            "network_dtype": config.network_dtype, "phi_unroll": config.phi_unroll,
+            "param_count": count_params(trainer.state["params"]), "devices": jax.device_count(),
+            "step_ms": 1e3 * dt, "steps_per_s": 1 / dt, "windows_per_s": windows_per_s, "compile_s": compile_s,
+            "peak_device_bytes": peak_device_bytes(),
+            "minutes_per_paper_budget": (PAPER_WINDOWS / windows_per_s + compile_s) / 60,
             "machine": machine_info()}
+
+
+@contextlib.contextmanager
+def _exclusive(lock: str | None):
+    """Hold an exclusive lock on the file `lock` (None: no lock), so benches that compile in parallel time alone."""
+    if lock is None:
+        yield
+        return
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def bench_plan(checkpoint, flow_steps: int, repeats: int) -> dict:

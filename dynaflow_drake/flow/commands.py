@@ -9,7 +9,8 @@ from pathlib import Path
 def register(subparsers, bench) -> None:
     train = subparsers.add_parser("train", help="train DynaFlow (or a baseline) on a dataset")
     train.add_argument("--dataset", type=Path, required=True)
-    train.add_argument("--config", default="default", help="preset ('default', 'small', 'gallop') or a YAML/JSON file")
+    train.add_argument("--config", default="default",
+                       help="preset (default, default-fast, command-fast, small, command-small, gallop) or a YAML/JSON file")
     train.add_argument("--method", choices=("dynaflow", "vanilla", "sa"), help="overrides the config's method")
     train.add_argument("--steps", type=int, help="overrides the config's number of steps")
     train.add_argument("--batch-size", type=int, help="overrides the config's global batch size")
@@ -30,11 +31,12 @@ def register(subparsers, bench) -> None:
     sample.add_argument("--out", type=Path, required=True, help=".npz with x0, cond, states, actions, reference")
     sample.set_defaults(func=_sample)
 
-    bt = bench.add_parser("train", help="training steps/s at a batch size")
-    bt.add_argument("--config", default="default")
+    bt = bench.add_parser("train", help="training step time, windows/s, compile time, peak memory, minutes per 25.6 M windows")
+    bt.add_argument("--config", default="default", help="preset or file (e.g. default-fast)")
     bt.add_argument("--method", choices=("dynaflow", "vanilla", "sa"), default="dynaflow")
-    bt.add_argument("--batch-size", type=int, default=1024)
+    bt.add_argument("--batch-size", type=int, help="overrides the config's batch size")
     bt.add_argument("--steps", type=int, default=20)
+    bt.add_argument("--lock", metavar="FILE", help="time the steps while holding this file lock (parallel benches time one at a time)")
     bt.set_defaults(func=_bench_train)
 
     bp = bench.add_parser("plan", help="one replan's latency (p50/p95) of a checkpoint")
@@ -79,7 +81,7 @@ def _sample(args) -> int:
 def _bench_train(args) -> int:
     from dynaflow_drake.flow.bench import bench_train
 
-    print(json.dumps(bench_train(args.config, args.method, args.batch_size, args.steps)))
+    print(json.dumps(bench_train(args.config, args.method, args.batch_size, args.steps, args.lock)))
     return 0
 
 

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
-import yaml
-
+from dynaflow_drake import yaml_input
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.flow.config_check import check_config_mapping
 from dynaflow_drake.flow.dit import DiTConfig
 from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.robot import state as S
+
+NETWORK_DTYPES = ("float32", "bfloat16")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,21 +29,33 @@ class TrainConfig:
     grad_clip: float = 1.0
     seed: int = 0
     held_out_fraction: float = 0.1
-    state_weights: dict = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})
+    warmup_steps: int = 0  # linear learning-rate warm-up from 0
+    state_weights: dict = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
     time_weights: tuple = ()  # empty: uniform over the horizon
+    flow_time_power: float = 1.0  # t = u ** p, u ~ U(0, 1): p > 1 puts more training at t near 0 (1-step sampling)
+    state_std_floor: float = 0.01  # the state normalizer's minimum std (raw units)
+    command_error_input: bool = False  # also feed the network (command − body velocity), normalized
+    network_dtype: str = "float32"  # the network's compute dtype in training ("bfloat16": faster; Φ stays float32)
+    phi_unroll: int = 1  # control steps per iteration of Φ's scan over the horizon
     log_every: int = 50
     checkpoint_every: int = 1000
 
     def __post_init__(self):
         Method(self.method)
-        unknown = sorted(set(self.state_weights) - set(S.GROUPS))
+        known = [*S.GROUPS, *S.SUBGROUPS]
+        unknown = sorted(set(self.state_weights) - set(known))
         if unknown:
-            raise UserInputError(f"state_weights: unknown groups {unknown}; expected a subset of {list(S.GROUPS)}")
+            raise UserInputError(f"state_weights: unknown groups {unknown}; expected a subset of {known}")
         if self.time_weights and len(self.time_weights) != self.horizon:
             raise UserInputError(f"time_weights: expected {self.horizon} values (the horizon), got {len(self.time_weights)}")
-        for name in ("batch_size", "steps", "horizon", "log_every", "checkpoint_every"):
+        for name in ("batch_size", "steps", "horizon", "log_every", "checkpoint_every", "phi_unroll"):
             if getattr(self, name) < 1:
                 raise UserInputError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if self.network_dtype not in NETWORK_DTYPES:
+            raise UserInputError(f"network_dtype: expected one of {list(NETWORK_DTYPES)}, got {self.network_dtype!r}")
+        if self.warmup_steps < 0 or self.flow_time_power <= 0 or self.state_std_floor <= 0:
+            raise UserInputError(f"warmup_steps >= 0, flow_time_power > 0 and state_std_floor > 0 expected, got "
+                                 f"{self.warmup_steps}, {self.flow_time_power}, {self.state_std_floor}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -75,25 +88,24 @@ class TrainConfig:
 
     @classmethod
     def load(cls, spec: str) -> "TrainConfig":
-        """A preset ('default', 'small', 'gallop') or a YAML/JSON file path."""
+        """A preset ('default', 'small', 'gallop', 'default-fast', 'command-fast', 'command-small') or a YAML/JSON file path."""
         presets = {
             "default": {},
             "small": {"model": "small", "batch_size": 64, "steps": 2000, "log_every": 20, "checkpoint_every": 250},
             # one retargeted clip (docs/mocap.md): no trajectory to hold out; a CPU-sized run
             "gallop": {"model": "small", "batch_size": 64, "steps": 3500, "learning_rate": 5e-4, "held_out_fraction": 0.0,
                        "log_every": 20, "checkpoint_every": 250},
+            **FAST_PRESETS,
         }
         if spec in presets:
             return cls.from_dict(presets[spec], source=f"preset {spec}")
         path = Path(spec)
         if not path.is_file():
             raise UserInputError(f"--config: {spec!r} is neither a preset {sorted(presets)} nor a file")
-        try:
-            d = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise UserInputError(f"{path}: not valid YAML/JSON: {str(e).splitlines()[0]}") from None
+        d = yaml_input.load(yaml_input.read_text(path, "training config"), str(path)) or {}
         if not isinstance(d, dict):
             raise UserInputError(f"{path}: expected a mapping of config keys, got {type(d).__name__}")
+        check_config_mapping(d, cls, str(path))
         base = presets.get(d.pop("preset", "default"), None)
         if base is None:
             raise UserInputError(f"{path}: preset: expected one of {sorted(presets)}")
@@ -104,13 +116,28 @@ class TrainConfig:
         import numpy as np
 
         per_dim = np.ones(S.STATE_DIM)
-        for group, w in self.state_weights.items():
-            per_dim[S.GROUPS[group]] = w
+        for groups in (S.GROUPS, S.SUBGROUPS):  # coarse groups first, so a subgroup's weight wins
+            for group, w in self.state_weights.items():
+                if group in groups:
+                    per_dim[groups[group]] = w
         method = Method(self.method)
         per_dim = np.concatenate([per_dim, np.ones(method.flow_dim - S.STATE_DIM)])
         time = np.asarray(self.time_weights, dtype=float) if self.time_weights else np.ones(self.horizon)
         return (time[:, None] * per_dim[None, :]).astype(np.float32)
 
 
-def config_json(cfg: TrainConfig) -> str:
-    return json.dumps(cfg.to_dict(), sort_keys=True)
+# The paper's budget (25,000 steps x 1,024 = 25.6 M windows) at 4x the batch: a quarter of the steps, the
+# learning rate scaled by sqrt(4) after a short warm-up, the EMA decay per step 0.995 ** 4 (the same
+# averaging horizon in windows), bfloat16 network matmuls (Φ stays float32), Φ's scan unrolled.
+_FAST = {"batch_size": 4096, "steps": 6250, "learning_rate": 4e-4, "warmup_steps": 200, "ema_decay": 0.98,
+         "network_dtype": "bfloat16", "phi_unroll": 4, "log_every": 25, "checkpoint_every": 500}
+# The command-following recipe (docs/training.md): speed-carrying dims weighted up, the small-spread dims
+# that the 0.01 std floor blows up weighted down, training time skewed toward t = 0 (1-step sampling).
+_COMMAND = {"state_weights": {"base_xy": 8.0, "base_linvel_xy": 4.0, "base_angvel": 0.5, "base_height": 0.5,
+                              "roll_pitch": 0.5, "base_linvel_z": 0.5},
+            "flow_time_power": 2.0, "state_std_floor": 0.02, "command_error_input": True}
+FAST_PRESETS = {
+    "default-fast": _FAST,
+    "command-fast": {**_FAST, **_COMMAND},
+    "command-small": {**_COMMAND, "model": "small", "batch_size": 64, "steps": 2000, "log_every": 20, "checkpoint_every": 250},
+}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import flax.linen as nn
@@ -50,40 +51,48 @@ class DiTBlock(nn.Module):
     d_model: int
     num_heads: int
     mlp_ratio: float
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, x, emb):
-        mod = nn.Dense(6 * self.d_model, kernel_init=nn.initializers.zeros)(nn.silu(emb))
+        dense = functools.partial(nn.Dense, dtype=self.dtype)
+        norm = functools.partial(nn.LayerNorm, use_bias=False, use_scale=False, dtype=self.dtype)
+        mod = dense(6 * self.d_model, kernel_init=nn.initializers.zeros)(nn.silu(emb))
         shift1, scale1, gate1, shift2, scale2, gate2 = jnp.split(mod, 6, axis=-1)
-        h = _modulate(nn.LayerNorm(use_bias=False, use_scale=False)(x), shift1, scale1)
-        h = nn.MultiHeadDotProductAttention(num_heads=self.num_heads)(h, h)
+        h = _modulate(norm()(x), shift1, scale1)
+        h = nn.MultiHeadDotProductAttention(num_heads=self.num_heads, dtype=self.dtype)(h, h)
         x = x + gate1[:, None, :] * h
-        h = _modulate(nn.LayerNorm(use_bias=False, use_scale=False)(x), shift2, scale2)
-        h = nn.Dense(int(self.d_model * self.mlp_ratio))(h)
-        h = nn.Dense(self.d_model)(nn.gelu(h))
+        h = _modulate(norm()(x), shift2, scale2)
+        h = dense(int(self.d_model * self.mlp_ratio))(h)
+        h = dense(self.d_model)(nn.gelu(h))
         return x + gate2[:, None, :] * h
 
 
 class DiT1D(nn.Module):
-    """D(X_t, c, t): X_t (B, H, in_dim), c (B, cond_dim), t (B,) -> (B, H, out_dim)."""
+    """D(X_t, c, t): X_t (B, H, in_dim), c (B, cond_dim), t (B,) -> (B, H, out_dim) float32.
+
+    dtype: the compute dtype of every layer (parameters stay float32); bfloat16 is a training-speed
+    option, the output is cast back to float32 before tanh, so Φ never sees it."""
 
     config: DiTConfig
     out_dim: int
     bounded: bool  # tanh output in [-1, 1] (actions)
+    dtype: jnp.dtype = jnp.float32
 
     @nn.compact
     def __call__(self, x_t, cond, t):
         cfg = self.config
+        dense = functools.partial(nn.Dense, dtype=self.dtype)
         horizon = x_t.shape[1]
-        x = nn.Dense(cfg.d_model)(x_t) + sinusoidal(jnp.arange(horizon, dtype=x_t.dtype), cfg.d_model)[None]
-        t_emb = nn.Dense(cfg.d_model)(nn.silu(nn.Dense(cfg.d_model)(sinusoidal(t * 1000.0, cfg.time_freqs))))
-        c_emb = nn.Dense(cfg.d_model)(nn.silu(nn.Dense(cfg.cond_hidden)(cond)))
+        x = dense(cfg.d_model)(x_t) + sinusoidal(jnp.arange(horizon, dtype=x_t.dtype), cfg.d_model)[None]
+        t_emb = dense(cfg.d_model)(nn.silu(dense(cfg.d_model)(sinusoidal(t * 1000.0, cfg.time_freqs))))
+        c_emb = dense(cfg.d_model)(nn.silu(dense(cfg.cond_hidden)(cond)))
         emb = t_emb + c_emb
         for _ in range(cfg.depth):
-            x = DiTBlock(cfg.d_model, cfg.num_heads, cfg.mlp_ratio)(x, emb)
-        shift, scale = jnp.split(nn.Dense(2 * cfg.d_model, kernel_init=nn.initializers.zeros)(nn.silu(emb)), 2, axis=-1)
-        x = _modulate(nn.LayerNorm(use_bias=False, use_scale=False)(x), shift, scale)
-        out = nn.Dense(self.out_dim, kernel_init=nn.initializers.zeros)(x)
+            x = DiTBlock(cfg.d_model, cfg.num_heads, cfg.mlp_ratio, self.dtype)(x, emb)
+        shift, scale = jnp.split(dense(2 * cfg.d_model, kernel_init=nn.initializers.zeros)(nn.silu(emb)), 2, axis=-1)
+        x = _modulate(nn.LayerNorm(use_bias=False, use_scale=False, dtype=self.dtype)(x), shift, scale)
+        out = dense(self.out_dim, kernel_init=nn.initializers.zeros)(x).astype(jnp.float32)
         return jnp.tanh(out) if self.bounded else out
 
 

@@ -15,7 +15,7 @@ from dynaflow_drake.io import write_bytes_atomic
 def held_out_windows(dataset_path: Path, train_config, n: int, seed: int) -> dict:
     """n random held-out windows (numpy), from the split the checkpoint was trained with."""
     from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.windows import split_by_trajectory
+    from dynaflow_drake.data.split import split_by_trajectory
 
     ds = load_dataset(dataset_path)
     _, held_idx = split_by_trajectory(ds, train_config.held_out_fraction, train_config.seed)

@@ -43,8 +43,8 @@ class Method:
     def needs_actions(self) -> bool:
         return self.name == "sa"
 
-    def network(self, config: DiTConfig) -> DiT1D:
-        return DiT1D(config, self.out_dim, bounded=self.name == "dynaflow")
+    def network(self, config: DiTConfig, dtype=jnp.float32) -> DiT1D:
+        return DiT1D(config, self.out_dim, bounded=self.name == "dynaflow", dtype=dtype)
 
     def target(self, X1_norm, U):
         """The data-side Z_1 for training: normalized states (and actions for sa)."""

@@ -8,6 +8,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
+from dynaflow_drake.data.conditioning import COND_SLICES
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import DiT1D
 from dynaflow_drake.flow.methods import Method
@@ -23,6 +24,7 @@ class FlowModel:
     robot: Go1Config
     state_norm: Any  # .normalize(x, xp) / .denormalize(y, xp)
     cond_norm: Any
+    network_dtype: str = "float32"  # the network's compute dtype (training may use bfloat16; sampling float32)
 
     @property
     def method(self) -> Method:
@@ -30,7 +32,7 @@ class FlowModel:
 
     @property
     def net(self) -> DiT1D:
-        return self.method.network(self.train_config.model)
+        return self.method.network(self.train_config.model, jnp.dtype(self.network_dtype))
 
     @property
     def horizon(self) -> int:
@@ -42,17 +44,32 @@ class FlowModel:
         c = jnp.zeros((1, self.cond_norm.mean.shape[-1]))
         return self.net.init(key, z, c, jnp.zeros((1,)))
 
+    def encode_cond(self, cond):
+        """The network's normalized conditioning input from raw c (B, 39): c, and with the training config's
+        command_error_input also the command minus the body velocity it commands (v_x, v_y, ω_z)."""
+        if self.train_config.command_error_input:
+            cond = jnp.concatenate([cond, command_error(cond, jnp)], axis=-1)
+        return self.cond_norm.normalize(cond, jnp)
+
     def rollout(self) -> Callable:
-        return get_physics(self.robot).rollout_batch
+        """Batched Φ (float32, highest matmul precision), its scan unrolled as the training config says."""
+        phys, unroll = get_physics(self.robot), self.train_config.phi_unroll
+        return lambda x0, U: phys.rollout_batch(x0, U, unroll)
 
     def predict_x1(self, params, z_t, cond, t, x0):
         """(Ẑ1, actions or None, raw rollout or None) for flow states z_t (B,H,D), raw cond (B,39), t (B,), raw x0 (B,37)."""
-        out = self.net.apply(params, z_t, self.cond_norm.normalize(cond, jnp), t)
+        out = self.net.apply(params, z_t, self.encode_cond(cond), t)
         return self.method.predict(out, x0, self.rollout(), lambda X: self.state_norm.normalize(X, jnp))
 
     def states_from_flow(self, z):
         """Raw states (B,H,37) from flow variables (B,H,D)."""
         return self.state_norm.denormalize(z[..., :37], jnp)
+
+
+def command_error(cond, xp):
+    """(command − body velocity) (..., 3) from raw c: v_x, v_y against the body linear velocity, ω_z against the yaw rate."""
+    velocity = xp.concatenate([cond[..., COND_SLICES["linvel"]][..., :2], cond[..., COND_SLICES["angvel"]][..., 2:]], axis=-1)
+    return cond[..., COND_SLICES["command"]] - velocity
 
 
 def tree_is_finite(tree) -> jnp.ndarray:

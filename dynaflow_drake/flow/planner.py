@@ -8,6 +8,7 @@ final rollout of DynaFlow's actions runs in MuJoCo C (Φ's C implementation, ~1 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import jax
@@ -38,6 +39,17 @@ def model_from_checkpoint(ckpt: Checkpoint) -> FlowModel:
     template = jax.eval_shape(model.init_params, jax.random.PRNGKey(0))
     check_params_match(ckpt.ema_params, template, str(ckpt.path))
     return model
+
+
+def check_planner_robot(planner_cfg: Go1Config, horizon: int, cfg: Go1Config, where: str) -> None:
+    """Refuse a planner whose robot model/conventions (keyframe aside) or horizon differ from the robot's `cfg`."""
+    planner_cfg = dataclasses.replace(planner_cfg, keyframe=cfg.keyframe)
+    if model_hash(planner_cfg) != model_hash(cfg):
+        diffs = [f.name for f in dataclasses.fields(Go1Config) if getattr(planner_cfg, f.name) != getattr(cfg, f.name)]
+        raise UserInputError(f"{where}: the planner's robot model/conventions differ from robot.model "
+                             f"(fields: {diffs or ['model file contents']})")
+    if horizon != cfg.horizon:
+        raise UserInputError(f"{where}: expected horizon {cfg.horizon}, got {horizon}")
 
 
 class FlowPlanner:

@@ -37,7 +37,7 @@ def sample(model: FlowModel, params, x0, cond, z0, flow_steps: int = 1, final_ro
     for k in range(flow_steps):
         t = jnp.full((batch,), k / flow_steps, z.dtype)
         if k == flow_steps - 1 and not final_rollout and model.method.name == "dynaflow":
-            return None, model.net.apply(params, z, model.cond_norm.normalize(cond, jnp), t)
+            return None, model.net.apply(params, z, model.encode_cond(cond), t)
         z1_hat, actions, rolled = model.predict_x1(params, z, cond, t, x0)
         z = z + (1.0 / flow_steps) * target_to_velocity(z1_hat, z, t)
     if rolled is not None:

@@ -26,7 +26,7 @@ from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.checkpoint import MANIFEST, load_checkpoint, read_manifest, save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import count_params
-from dynaflow_drake.flow.model import FlowModel, tree_is_finite
+from dynaflow_drake.flow.model import FlowModel, command_error, tree_is_finite
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.paths import interpolate
 from dynaflow_drake.io import png_bytes, write_bytes_atomic
@@ -46,17 +46,22 @@ def loss_fn(model: FlowModel, weights, params, batch, key):
     kt, kz = jax.random.split(key)
     B = batch["x0"].shape[0]
     z1 = method.target(model.state_norm.normalize(batch["X1"], jnp), batch.get("U"))
-    t = jax.random.uniform(kt, (B,))
+    t = jax.random.uniform(kt, (B,)) ** model.train_config.flow_time_power
     z_t = interpolate(jax.random.normal(kz, z1.shape), z1, t)
     z1_hat, _, _ = model.predict_x1(params, z_t, batch["cond"], t, batch["x0"])
     return jnp.mean(weights * (z1_hat - z1) ** 2)
 
 
-def fit_normalizers(arrays: dict, horizon: int, seed: int) -> tuple[Standardizer, Standardizer]:
-    """State and conditioning normalizers from up to NORMALIZER_WINDOWS random training windows."""
-    sample = jax.jit(batches.sample_windows, static_argnums=(2, 3))(arrays, jax.random.PRNGKey(seed), NORMALIZER_WINDOWS, horizon)
+def fit_normalizers(arrays: dict, config: TrainConfig) -> tuple[Standardizer, Standardizer]:
+    """State and conditioning normalizers from up to NORMALIZER_WINDOWS random training windows (the
+    conditioning one over the network's input: c, plus the command error when the config feeds it)."""
+    sample = jax.jit(batches.sample_windows, static_argnums=(2, 3))(arrays, jax.random.PRNGKey(config.seed), NORMALIZER_WINDOWS,
+                                                                    config.horizon)
     states = np.concatenate([np.asarray(sample["X1"]).reshape(-1, 37), np.asarray(sample["x0"])])
-    return Standardizer.fit(states), Standardizer.fit(np.asarray(sample["cond"]))
+    cond = np.asarray(sample["cond"])
+    if config.command_error_input:
+        cond = np.concatenate([cond, command_error(cond, np)], axis=-1)
+    return Standardizer.fit(states, floor=config.state_std_floor), Standardizer.fit(cond)
 
 
 @dataclasses.dataclass
@@ -69,12 +74,13 @@ class Trainer:
     state: dict
     mesh: Mesh
     init_from: dict | None = None  # the checkpoint a warm-started run began from (recorded in the manifest)
+    throughput: dict | None = None  # this run's compile time and steady step time, windows/s, peak memory
 
     @classmethod
     def create(cls, config: TrainConfig, arrays: dict, robot: Go1Config = GO1, normalizers=None, devices=None) -> "Trainer":
         """Fit normalizers (unless given), initialize parameters and optimizer on `devices` (default: all)."""
-        state_norm, cond_norm = normalizers or fit_normalizers(arrays, config.horizon, config.seed)
-        model = FlowModel(config, robot, state_norm, cond_norm)
+        state_norm, cond_norm = normalizers or fit_normalizers(arrays, config)
+        model = FlowModel(config, robot, state_norm, cond_norm, network_dtype=config.network_dtype)
         mesh = Mesh(np.array(devices or jax.devices()), ("data",))
         if config.batch_size % mesh.size:
             raise UserInputError(f"batch_size {config.batch_size} is not divisible by the {mesh.size} devices")
@@ -147,6 +153,8 @@ class Trainer:
             "step": self.step,
             "param_count": count_params(self.state["params"]),
             **({"init_from": self.init_from} if self.init_from else {}),
+            **({"throughput": {**self.throughput, "devices": [d.device_kind for d in self.mesh.devices.flat]}}
+               if self.throughput else {}),
         }
 
     def save(self, out: Path, dataset_hash: str) -> None:
@@ -154,7 +162,11 @@ class Trainer:
 
 
 def _optimizer(config: TrainConfig):
-    return optax.chain(optax.clip_by_global_norm(config.grad_clip), optax.adam(config.learning_rate))
+    lr = config.learning_rate
+    if config.warmup_steps:
+        lr = optax.join_schedules([optax.linear_schedule(0.0, lr, config.warmup_steps), optax.constant_schedule(lr)],
+                                  [config.warmup_steps])
+    return optax.chain(optax.clip_by_global_norm(config.grad_clip), optax.adam(lr))
 
 
 def _put(tree, sharding):
@@ -164,7 +176,7 @@ def _put(tree, sharding):
 
 def _load_training_data(dataset_path: Path, config: TrainConfig):
     from dynaflow_drake.data.dataset import dataset_hash, load_dataset
-    from dynaflow_drake.data.windows import split_by_trajectory
+    from dynaflow_drake.data.split import split_by_trajectory
 
     ds = load_dataset(dataset_path)
     if config.method == "sa" and ds.actions is None:
@@ -220,11 +232,16 @@ def run_loop(trainer: Trainer, out: Path, data_hash: str, progress: bool = True,
     pending, t_start, last = [], time.perf_counter(), {}
     start = trainer.step
     bar = tqdm(total=config.steps, initial=start, disable=not progress, desc=f"train {config.method}", unit="step")
+    t_steady = None  # wall time when the first (compiling) step of this run finished
     for step in range(start, config.steps):
         trainer.state, m = update(trainer.state, trainer.arrays, jax.random.fold_in(base_key, step))
         pending.append(m)
         bar.update(1)
         done = step + 1
+        if t_steady is None:
+            jax.block_until_ready(m)
+            t_steady = time.perf_counter()
+            trainer.throughput = {"compile_s": t_steady - t_start, "batch_size": config.batch_size}
         if done % config.log_every == 0 or done == config.steps:
             if int(trainer.state["nonfinite"]) > 0:
                 bar.close()
@@ -233,7 +250,13 @@ def run_loop(trainer: Trainer, out: Path, data_hash: str, progress: bool = True,
             elapsed = time.perf_counter() - t_start
             last = {"step": done, "loss": float(np.mean([x["loss"] for x in ms])),
                     "grad_norm": float(np.mean([x["grad_norm"] for x in ms])),
-                    "steps_per_s": (done - start) / elapsed, "elapsed_s": elapsed}
+                    "steps_per_s": (done - start) / elapsed, "elapsed_s": elapsed,
+                    "windows": done * config.batch_size, "windows_per_s": (done - start) * config.batch_size / elapsed}
+            if done - start > 1:
+                steady = (done - start - 1) / (time.perf_counter() - t_steady)
+                trainer.throughput.update(steady_step_ms=1e3 / steady, steady_windows_per_s=steady * config.batch_size,
+                                          peak_device_bytes=peak_device_bytes())
+                last["steady_windows_per_s"] = trainer.throughput["steady_windows_per_s"]
             history.append(last)
             pending = []
             bar.set_postfix(loss=f"{last['loss']:.4f}")
@@ -246,6 +269,12 @@ def run_loop(trainer: Trainer, out: Path, data_hash: str, progress: bool = True,
             break
     bar.close()
     return last
+
+
+def peak_device_bytes() -> int | None:
+    """Peak memory in use on the first local device (None where the backend keeps no statistics, e.g. CPU)."""
+    stats = jax.local_devices()[0].memory_stats() or {}
+    return stats.get("peak_bytes_in_use")
 
 
 def _read_metrics(path: Path, up_to: int) -> list[dict]:

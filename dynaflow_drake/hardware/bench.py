@@ -1,4 +1,5 @@
-"""`dynaflow bench hardware`: fuzz the state receiver, time the watchdog, the link and the emulator loop.
+"""`dynaflow bench hardware`: fuzz the state receiver, time the watchdog, the link and the emulator loop
+(`--load N`: see load_test.py).
 
 Loopback (127.0.0.1) only, every loop bounded. Prints figures; asserts nothing about timing.
 """
@@ -21,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dynaflow_drake.hardware import codec
-from dynaflow_drake.hardware.config import Go1Hardware
+from dynaflow_drake.hardware.config import GainPhase, Go1Hardware, WalkPhase
 from dynaflow_drake.hardware.crc import unitree_crc32
 from dynaflow_drake.hardware.udp import REJECT_REASONS, Go1Link, parse_state_packet
 from dynaflow_drake.robot.config import GO1
@@ -174,7 +175,8 @@ def bench_watchdog(trials: int) -> dict:
     gap, period = Go1Hardware().watchdog_gap_s, Go1Hardware().period
     for _ in tqdm(range(trials), desc="watchdog", leave=False):
         responder = _Responder()
-        link = Go1Link(_hw(responder.sock.getsockname()[1], hold_seconds=0.0, ramp_seconds=0.01), GO1)
+        link = Go1Link(_hw(responder.sock.getsockname()[1], stand_up=GainPhase(0.0), hold=GainPhase(0.0),
+                           walk=WalkPhase(0.01)), GO1)
         link.start()
         try:
             deadline = time.monotonic() + CATCH_UP_S
@@ -206,12 +208,17 @@ def bench_watchdog(trials: int) -> dict:
 
 
 def bench_busy_main_thread() -> dict:
-    """Link cycle intervals while the main thread runs pure Python, with the default and our GIL switch interval."""
+    """Link cycle timing while the main thread runs pure Python: a thread link at the default and at our GIL
+    switch interval, and the process link."""
+    from dynaflow_drake.hardware.link_process import ProcessLink
+
     out = {}
     default = sys.getswitchinterval()
-    for label, interval in (("switch_interval_5ms", 0.005), ("switch_interval_0.5ms", Go1Hardware().gil_switch_interval_s)):
+    for label, interval, kind in (("thread_switch_interval_5ms", 0.005, Go1Link),
+                                  ("thread_switch_interval_0.5ms", Go1Hardware().gil_switch_interval_s, Go1Link),
+                                  ("process", default, ProcessLink)):
         responder = _Responder()
-        link = Go1Link(_hw(responder.sock.getsockname()[1], gil_switch_interval_s=interval), GO1)
+        link = kind(_hw(responder.sock.getsockname()[1], gil_switch_interval_s=interval), GO1)
         sys.setswitchinterval(interval)
         link.start()
         try:
@@ -223,9 +230,33 @@ def bench_busy_main_thread() -> dict:
             link.close()
             responder.close()
             sys.setswitchinterval(default)
-        intervals = np.diff(link.cycle_times()) * 1e6
-        out[label] = {"rate_hz": round(len(intervals) / (intervals.sum() * 1e-6), 1), "interval_us": _percentiles(intervals)}
+        timing = link.report()["timing"]
+        out[label] = {k: timing[k] for k in ("period_ms", "jitter_ms", "missed_deadlines")}
     return out
+
+
+def start_emulator(stats_path: Path, seconds: float) -> tuple[subprocess.Popen, int]:
+    """`dynaflow emulate` on a free loopback port in a subprocess; (process, port)."""
+    proc = subprocess.Popen([sys.executable, "-m", "dynaflow_drake.cli", "emulate", "--host", LOOPBACK, "--port", "0",
+                             "--seconds", str(seconds), "--stats-out", str(stats_path)], stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    if "listening on" not in line:
+        proc.kill()
+        raise RuntimeError(f"the emulator did not start: {line!r}")
+    return proc, int(line.strip().rsplit(":", 1)[1])
+
+
+def stop_emulator(proc: subprocess.Popen, stats_path: Path) -> dict:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    stats = json.loads(stats_path.read_text())
+    stats.pop("final_state")
+    return stats
 
 
 def bench_emulator(seconds: float) -> dict:
@@ -238,10 +269,8 @@ def bench_emulator(seconds: float) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = Path(tmp) / "emulator.json"
-        proc = subprocess.Popen([sys.executable, "-m", "dynaflow_drake.cli", "emulate", "--host", LOOPBACK, "--port", "0",
-                                 "--seconds", str(seconds + 60), "--stats-out", str(stats_path)], stdout=subprocess.PIPE, text=True)
+        proc, port = start_emulator(stats_path, seconds + 60)
         try:
-            port = int(proc.stdout.readline().strip().rsplit(":", 1)[1])
             hw = _hw(port)
             with make_hardware_station(hw, GO1) as station:
                 b = DiagramBuilder()
@@ -250,27 +279,17 @@ def bench_emulator(seconds: float) -> dict:
                 sim = Simulator(b.Build())
                 ApplySimulatorConfig(hardware_simulator_config(hw), sim)
                 sim.Initialize()
-                t0, t0_link = time.perf_counter(), time.monotonic()
-                sim.AdvanceTo(seconds)
+                t0 = time.perf_counter()
+                sim.AdvanceTo(station.interface.link_started_at + seconds)
                 wall = time.perf_counter() - t0
-                proc.send_signal(signal.SIGTERM)
-                proc.wait(timeout=60)
-                link = station.interface.link
-                status = link.status()
-                intervals = np.diff(link.cycle_times()) * 1e6
+                status = station.interface.link.status()
         finally:
-            if proc.poll() is None:
-                proc.kill()
-        emu = json.loads(stats_path.read_text())
-    emu.pop("final_state")
-    return {
-        "seconds": seconds, "drake_realtime_rate": round(seconds / wall, 3),
-        "emulator": emu,
-        "link": {"rate_hz": round(len(intervals) / (intervals.sum() * 1e-6), 1), "interval_us": _percentiles(intervals),
-                 "overruns": status.counters["overruns"], "phase": status.report.phase.name,
-                 "faults": status.report.faults.name if status.report.faults else "NONE", "counters": status.counters,
-                 "fault_events_s": [[round(t - t0_link, 3), name, why] for t, name, why in link.safety.events]},
-    }
+            emu = stop_emulator(proc, stats_path)
+        link = station.interface.link_report()
+    emu.pop("trace")
+    return {"seconds": seconds, "drake_realtime_rate": round(seconds / wall, 3), "emulator": emu,
+            "link": {"phase_at_end": status.report.phase.name, **{k: link[k] for k in ("link", "scheduling", "timing", "counters",
+                                                                                       "fault_events")}}}
 
 
 def run(packets: int, watchdog_trials: int, emulator_seconds: float) -> dict:

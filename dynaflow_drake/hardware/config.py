@@ -10,15 +10,43 @@ UserInputError naming the key.
 import dataclasses
 import ipaddress
 import math
+import typing
 
 from dynaflow_drake.errors import UserInputError
 
 BASE_STATE_SOURCES = ("kinematic", "external")
+LINKS = ("process", "thread")
 AUTO = "auto"
 
 
 def _per_leg(hip: float, thigh: float, calf: float) -> list[float]:
     return [hip, thigh, calf] * 4
+
+
+@dataclasses.dataclass
+class GainPhase:
+    """A start or stop phase of the link: how long it takes and the motor gains it uses."""
+
+    duration: float = 1.0
+    kp: float = 80.0
+    kd: float = 2.0
+
+
+@dataclasses.dataclass
+class SitDownPhase(GainPhase):
+    """The stop phase: from the last target to `pose` (12 joint angles, FR FL RR RL x hip thigh calf)."""
+
+    pose: list[float] = dataclasses.field(default_factory=lambda: _per_leg(0.0, 1.36, -2.65))
+
+
+@dataclasses.dataclass
+class WalkPhase:
+    """Walking: the planner's targets, blended in from the stand pose over ramp_seconds, gains included.
+    kp, kd None: Go1Config's (the gains the planner was trained with). Lasts until the station is closed."""
+
+    ramp_seconds: float = 1.0
+    kp: typing.Optional[float] = None
+    kd: typing.Optional[float] = None
 
 
 @dataclasses.dataclass
@@ -44,10 +72,13 @@ class Go1Hardware:
     watchdog_gap_s: float = 0.010
     command_timeout_s: float = 0.1
     connect_timeout_s: float = 2.0
-    # Start: hold the first measured pose for hold_seconds, then blend linearly to the
-    # planner's targets over ramp_seconds.
-    hold_seconds: float = 0.5
-    ramp_seconds: float = 2.0
+    # Phases (docs/hardware.md): stand up from the first measured pose to the stand pose
+    # (Go1Config's nominal pose, the planner's u = 0), hold it, walk (the planner), and when the
+    # station closes sit down to sit_down.pose; then one damping command.
+    stand_up: GainPhase = dataclasses.field(default_factory=lambda: GainPhase(1.0))
+    hold: GainPhase = dataclasses.field(default_factory=lambda: GainPhase(0.5))
+    walk: WalkPhase = dataclasses.field(default_factory=WalkPhase)
+    sit_down: SitDownPhase = dataclasses.field(default_factory=lambda: SitDownPhase(1.5))
     # Damping command (velocity loop only, target speed 0): tau = -damping_kd * dq.
     damping_kd: float = 1.0
     # Limits. Positions: the SDK's Safety::PositionLimit for the Go1 (go1_const.h), intersected
@@ -80,7 +111,17 @@ class Go1Hardware:
     plausible_joint_speed: float = 90.0
     plausible_angular_rate: float = 34.9
     plausible_acceleration: float = 157.0
-    # Python's GIL switch interval while the link runs (default 5 ms would let a busy diagram
+    # Where the 500 Hz loop runs: "process" (its own process, started with `spawn`, talking to the
+    # diagram through shared memory) or "thread" (a thread of the diagram's process, sharing its GIL).
+    link: str = "process"
+    # SCHED_FIFO priority asked for the link's process (1-99; 0: do not ask). Without the right
+    # (root, CAP_SYS_NICE or an RLIMIT_RTPRIO) it runs SCHED_OTHER; the run's summary says which.
+    realtime_priority: int = 80
+    # Nice value asked for the diagram's process (all its threads: the simulator's, the planner's) while
+    # the station runs, so that on a loaded computer it keeps real time; restored on close. Without the
+    # right it stays as it was; the run's summary says which.
+    diagram_nice: int = -10
+    # Python's GIL switch interval while a "thread" link runs (default 5 ms would let a busy diagram
     # delay the 2 ms I/O loop by a whole watchdog gap).
     gil_switch_interval_s: float = 0.0005
 
@@ -103,20 +144,32 @@ class Go1Hardware:
                 raise UserInputError(f"{key}.robot_ip: expected one robot's unicast address, got {self.robot_ip!r}")
         _check(key, "robot_port", self.robot_port, 1, 65535, integer=True)
         _check(key, "local_port", self.local_port, 0, 65535, integer=True)
-        for name in ("rate_hz", "watchdog_gap_s", "command_timeout_s", "connect_timeout_s", "ramp_seconds",
+        for name in ("rate_hz", "watchdog_gap_s", "command_timeout_s", "connect_timeout_s",
                      "power_limit_w", "action_limit", "foot_force_scale", "quaternion_norm_tolerance",
                      "plausible_joint_angle", "plausible_joint_speed", "plausible_angular_rate",
                      "plausible_acceleration", "gil_switch_interval_s"):
             _check(key, name, getattr(self, name), 0.0, math.inf, open_low=True)
-        for name in ("hold_seconds", "damping_kd", "contact_threshold"):
+        for name in ("damping_kd", "contact_threshold"):
             _check(key, name, getattr(self, name), 0.0, math.inf)
+        for name in ("stand_up", "hold", "sit_down"):
+            phase = getattr(self, name)
+            for field in ("duration", "kp", "kd"):
+                _check(key, f"{name}.{field}", getattr(phase, field), 0.0, math.inf)
+        _check(key, "walk.ramp_seconds", self.walk.ramp_seconds, 0.0, math.inf)
+        for field in ("kp", "kd"):
+            if getattr(self.walk, field) is not None:
+                _check(key, f"walk.{field}", getattr(self.walk, field), 0.0, math.inf)
+        _check(key, "realtime_priority", self.realtime_priority, 0, 99, integer=True)
+        _check(key, "diagram_nice", self.diagram_nice, -20, 19, integer=True)
+        if self.link not in LINKS:
+            raise UserInputError(f"{key}.link: expected one of {list(LINKS)}, got {self.link!r}")
         _check(key, "torque_limit_scale", self.torque_limit_scale, 0.0, 1.0, open_low=True)
         _check(key, "kinematic_velocity_weight", self.kinematic_velocity_weight, 0.0, 1.0, open_low=True)
         _check(key, "power_trip_cycles", self.power_trip_cycles, 1, math.inf, integer=True)
         if self.watchdog_gap_s < self.period:
             raise UserInputError(f"{key}.watchdog_gap_s: expected >= one cycle ({self.period:g} s), got {self.watchdog_gap_s}")
-        for name in ("position_lower", "position_upper", "velocity_limit"):
-            values = getattr(self, name)
+        for name in ("position_lower", "position_upper", "velocity_limit", "sit_down.pose"):
+            values = self.sit_down.pose if name == "sit_down.pose" else getattr(self, name)
             if len(values) != 12 or not all(math.isfinite(v) for v in values):
                 raise UserInputError(f"{key}.{name}: expected 12 finite numbers, got {values!r}")
         if not all(lo < hi for lo, hi in zip(self.position_lower, self.position_upper)):

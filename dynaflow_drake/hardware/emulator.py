@@ -9,6 +9,11 @@ frozen in its keyframe until the first valid LowCmd arrives (like a robot held u
 controller connects); after that it runs in real time whether or not commands keep coming
 (the last command stays applied). Every valid LowCmd is answered at once with a LowState of
 the latest step, sent to the command's source address, as the robot does.
+
+The loop records its timing (timing.LoopTimer: step lateness, missed deadlines, and gaps between
+the states it sends, each put down to the emulator pausing or to the link not asking) and a trace
+of the true base height, so that a load test can tell the controller's faults from its own;
+`dynaflow emulate` asks for SCHED_FIFO for it.
 """
 
 from __future__ import annotations
@@ -24,7 +29,9 @@ import mujoco
 import numpy as np
 
 from dynaflow_drake.hardware import codec
-from dynaflow_drake.hardware.udp import RECV_BYTES
+from dynaflow_drake.hardware.config import Go1Hardware
+from dynaflow_drake.hardware.timing import LoopTimer
+from dynaflow_drake.hardware.udp import GAP_CYCLES, RECV_BYTES
 from dynaflow_drake.physics.model import foot_contact_forces, foot_geom_ids, keyframe_state, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
@@ -32,7 +39,8 @@ from dynaflow_drake.robot.config import GO1, Go1Config
 NUM_JOINTS = 12
 _INT16 = (-(1 << 15), (1 << 15) - 1)
 _TICK_WRAP = 1 << 32
-TIMING_RING = 1 << 17  # steps kept for timing statistics (4.4 min at 500 Hz)
+TRACE_EVERY = 10  # steps between two samples of the height trace
+TRACE_LENGTH = 1 << 16  # samples kept (22 min at 500 Hz)
 
 
 @dataclasses.dataclass
@@ -46,6 +54,7 @@ class EmulatorConfig:
     stop_kd: float = 1.0  # damping of a motor that is not in servo mode, N m s/rad
     foot_force_scale: float = 1.0  # newtons per footForce count (Go1Hardware.foot_force_scale must match)
     max_late_steps: int = 5  # steps the loop may run back to back to catch up before it restarts its schedule
+    realtime_priority: int = 80  # SCHED_FIFO priority `dynaflow emulate` asks for (0: do not ask)
 
 
 class EmulatedGo1:
@@ -146,6 +155,8 @@ class Emulator:
         self._reply = codec.encode_low_state(self.robot.low_state())
         self._cmd: codec.LowCmd | None = None
         self.counters = {"steps": 0, "commands": 0, "rejected": 0, "states_sent": 0, "send_errors": 0, "resyncs": 0}
+        period = 1.0 / ecfg.rate_hz
+        self.timer = LoopTimer(period, GAP_CYCLES * period, Go1Hardware.watchdog_gap_s, sides=("emulator", "link"))
 
     @property
     def address(self) -> tuple[str, int]:
@@ -159,7 +170,7 @@ class Emulator:
         dt = 1.0 / self.ecfg.rate_hz
         t0 = self.clock()
         t_end = t0 + self.ecfg.seconds if self.ecfg.seconds > 0 else math.inf
-        step_times, lateness = collections.deque(maxlen=TIMING_RING), collections.deque(maxlen=TIMING_RING)
+        trace = collections.deque(maxlen=TRACE_LENGTH)  # (monotonic time, base height, up z)
         min_height = min_up = math.inf
         deadline = t0
         try:
@@ -171,21 +182,23 @@ class Emulator:
                 if self.clock() < deadline:
                     continue
                 now = self.clock()
-                step_times.append(now)
-                lateness.append(now - deadline)
+                self.timer.cycle(now, deadline)
                 self.counters["steps"] += 1
                 self.robot.apply(self._cmd)
                 self.robot.step()
                 self._reply = codec.encode_low_state(self.robot.low_state())
                 x = self.robot.state
-                min_height, min_up = min(min_height, x[2]), min(min_up, float(S.base_up_z(x)))
+                up = float(S.base_up_z(x))
+                min_height, min_up = min(min_height, x[2]), min(min_up, up)
+                if self.counters["steps"] % TRACE_EVERY == 1:
+                    trace.append((now, float(x[2]), up))
                 deadline += dt
                 if self.clock() - deadline > self.ecfg.max_late_steps * dt:
                     self.counters["resyncs"] += 1
                     deadline = self.clock() + dt
         except KeyboardInterrupt:
             pass
-        return self._stats(np.array(step_times), np.array(lateness), min_height, min_up)
+        return self._stats(list(trace), min_height, min_up)
 
     def _serve_until(self, deadline: float) -> None:
         while True:
@@ -210,23 +223,14 @@ class Emulator:
             try:
                 self.sock.sendto(self._reply, peer)
                 self.counters["states_sent"] += 1
+                self.timer.packet(self.clock())
             except OSError:
                 self.counters["send_errors"] += 1
 
-    def _stats(self, times: np.ndarray, lateness: np.ndarray, min_height: float, min_up: float) -> dict:
-        out = {"rate_hz_target": self.ecfg.rate_hz, **self.counters,
-               "sim_time_s": self.robot.time, "min_base_height_m": min_height, "min_up_z": min_up,
-               "final_state": self.robot.state.tolist()}
-        if len(times) > 1:
-            intervals = np.diff(times)
-            out.update({
-                "wall_s": float(times[-1] - times[0]),
-                "achieved_rate_hz": float((len(times) - 1) / (times[-1] - times[0])),
-                "interval_us": _percentiles(intervals * 1e6),
-                "lateness_us": _percentiles(lateness * 1e6),
-            })
-        return out
-
-
-def _percentiles(v: np.ndarray) -> dict:
-    return {f"p{p}": float(np.percentile(v, p)) for p in (50, 90, 99)} | {"max": float(v.max())}
+    def _stats(self, trace: list, min_height: float, min_up: float) -> dict:
+        timing = self.timer.summary()
+        period = timing["period_ms"].get("mean")
+        return {"rate_hz_target": self.ecfg.rate_hz, **self.counters, "sim_time_s": self.robot.time,
+                "achieved_rate_hz": round(1e3 / period, 1) if period else None, "timing": timing,
+                "min_base_height_m": min_height, "min_up_z": min_up, "final_state": self.robot.state.tolist(),
+                "trace": [[round(t, 4), round(z, 4), round(u, 4)] for t, z, u in trace]}

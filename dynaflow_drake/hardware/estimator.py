@@ -1,6 +1,6 @@
 """State estimation for the Go1 hardware: the 37-d state x = qpos || qvel from LowState.
 
-Input is the 50-d `low_state` vector (layout dynaflow_drake.systems.mujoco_plant.LOW_STATE,
+Input is the 50-d `low_state` vector (layout dynaflow_drake.robot.low_level.LOW_STATE,
 foot forces in newtons). Joints come straight from the motors; the base comes either from
 - "kinematic": orientation = IMU quaternion, angular velocity = gyroscope (body frame);
   contacts = foot force above `contact_threshold`; base velocity = a complementary filter
@@ -23,7 +23,7 @@ from dynaflow_drake.hardware.config import Go1Hardware
 from dynaflow_drake.physics.model import FOOT_GEOMS, foot_geom_ids, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
-from dynaflow_drake.systems.mujoco_plant import LOW_STATE
+from dynaflow_drake.robot.low_level import LOW_STATE
 
 BASE_STATE_DIM = 13
 

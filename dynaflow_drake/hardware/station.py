@@ -17,7 +17,7 @@ from dynaflow_drake.robot.config import GO1, Go1Config
 
 
 class HardwareStation(Diagram):
-    """A Diagram around Go1HardwareInterface; `close()` (or `with`) stops the link."""
+    """A Diagram around Go1HardwareInterface; `close()` (or `with`) sits the robot down and stops the link."""
 
     def __init__(self, hw: Go1Hardware, cfg: Go1Config = GO1):
         super().__init__()

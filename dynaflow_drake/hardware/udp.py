@@ -1,12 +1,13 @@
-"""The UDP link to the Go1: a background thread runs receive -> safety -> send at rate_hz.
+"""The UDP link to the Go1: a loop runs receive -> safety -> send at rate_hz.
 
-Why a thread and not a 500 Hz Drake event: the safety layer must keep its 2 ms cycle and its
-watchdog while the diagram is busy (a planner call, a slow Python system, a simulator that
-fell behind real time). The thread owns the socket and the SafetyLayer; the diagram only
+Why a loop of its own and not a 500 Hz Drake event: the safety layer must keep its 2 ms cycle
+and its watchdog while the diagram is busy (a planner call, a slow Python system, a simulator
+that fell behind real time). `Go1Link` owns the socket and the SafetyLayer; the diagram only
 writes the latest desired action (`set_command`) and takes the states received since its last
-look (`take_states`), both O(1) under a lock, so neither side blocks the other. Waiting is a
-`select` on the socket until the next cycle's deadline, so state packets are taken (and
-timestamped for the watchdog) as they arrive.
+look (`take_states`), so neither side blocks the other. `Go1Link.start()` runs the loop in a
+thread of the diagram's process (sharing its GIL); `link_process.ProcessLink` runs the same loop
+in a process of its own (the station's default). Waiting is a `select` on the socket until the
+next cycle's deadline, so state packets are taken (and timestamped for the watchdog) as they arrive.
 
 Only `hw.local_ip:hw.local_port` is bound (one address; "auto" is the one routed to the robot),
 and a state packet counts only if it comes from `hw.robot_ip:hw.robot_port`, has the LowState length, CRC, head and level flag, and readings
@@ -31,14 +32,17 @@ from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.hardware import codec
 from dynaflow_drake.hardware.config import AUTO, Go1Hardware
 from dynaflow_drake.hardware.safety import Desired, Measured, MotorCommand, Phase, Report, SafetyLayer
+from dynaflow_drake.hardware.timing import LoopTimer
 from dynaflow_drake.robot.config import GO1, Go1Config
 
 log = logging.getLogger(__name__)
 NUM_JOINTS = 12
 STATE_QUEUE_SECONDS = 0.5  # states kept for the diagram between two looks
-TIMING_RING = 1 << 16  # cycle start times kept for timing statistics
+GAP_CYCLES = 2  # a receive gap longer than this many cycles is counted (and put down to a side)
 RECV_BYTES = 2048  # larger than any Unitree packet, so oversized datagrams are seen (and rejected) whole
 REJECT_REASONS = ("source", "length", "crc", "header", "content")
+COUNTERS = ("sent", "sent_damping", "send_errors", "recv_errors", "accepted", "dropped_states", "overruns", "loop_errors",
+            *(f"rejected_{r}" for r in REJECT_REASONS))
 
 
 def resolve_local_ip(hw: Go1Hardware) -> str:
@@ -55,7 +59,7 @@ def resolve_local_ip(hw: Go1Hardware) -> str:
 
 
 def low_state_vector(s: codec.LowState, hw: Go1Hardware) -> np.ndarray:
-    """The 50-d low_state (layout mujoco_plant.LOW_STATE) of a decoded packet; foot forces in newtons."""
+    """The 50-d low_state (layout robot.low_level.LOW_STATE) of a decoded packet; foot forces in newtons."""
     j = slice(0, NUM_JOINTS)
     imu = s.imu
     return np.concatenate([s.q[j], s.dq[j], s.tau_est[j], imu.quaternion, imu.gyroscope, imu.accelerometer,
@@ -98,7 +102,7 @@ class LinkStatus:
 
 
 class Go1Link:
-    """Socket + SafetyLayer + 500 Hz thread. `cycle(now)` is one iteration (tests call it directly)."""
+    """Socket + SafetyLayer + 500 Hz loop (`start()`: in a thread). `cycle(now)` is one iteration (tests call it directly)."""
 
     def __init__(self, hw: Go1Hardware, cfg: Go1Config = GO1, clock=time.monotonic):
         self.hw, self.clock = hw, clock
@@ -114,11 +118,10 @@ class Go1Link:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._old_switch_interval: float | None = None
-        self._times = np.zeros(TIMING_RING)
-        self._n_cycles = 0
-        self.counters = collections.Counter({k: 0 for k in ("sent", "sent_damping", "send_errors", "recv_errors",
-                                                            "accepted", "dropped_states", "overruns", "loop_errors",
-                                                            *(f"rejected_{r}" for r in REJECT_REASONS))})
+        self._sit_requested = self._sitting = False
+        self.timer = LoopTimer(hw.period, GAP_CYCLES * hw.period, hw.watchdog_gap_s)
+        self.mode, self.scheduling = "thread", "thread of the diagram's process (GIL shared)"
+        self.counters = collections.Counter({k: 0 for k in COUNTERS})
         self.last_report = Report(Phase.WAITING, self.safety.latched, 0, 0.0)
         self.sock: socket.socket | None = None
 
@@ -185,17 +188,32 @@ class Go1Link:
     def status(self) -> LinkStatus:
         return LinkStatus(self.last_report, dict(self.counters))
 
-    def cycle_times(self) -> np.ndarray:
-        """Start times of the last (up to TIMING_RING) cycles, oldest first."""
-        n = min(self._n_cycles, TIMING_RING)
-        return np.roll(self._times, -self._n_cycles % TIMING_RING)[TIMING_RING - n :] if n else np.zeros(0)
+    @property
+    def running(self) -> bool:
+        return self._thread is not None
+
+    def request_sit_down(self) -> None:
+        """Start the sit-down phase on the next cycle."""
+        self._sit_requested = True
+
+    def sitting_done(self) -> bool:
+        """True once a requested sit-down has run (or had nothing to run: no servo yet, a latched fault)."""
+        return self._sitting and self.safety.sitting_done(self.clock())
+
+    def report(self) -> dict:
+        """What the run's summary gets: scheduling, loop timing, counters, latched faults and phase start times."""
+        out = {"link": self.mode, "scheduling": self.scheduling, "timing": self.timer.summary(), "counters": dict(self.counters),
+               "fault_events": [list(e) for e in self.safety.events], "phase_starts": self.safety.phase_starts(),
+               "packet_gaps": [list(g) for g in self.timer.gaps]}
+        if self.safety.t_sit is not None and self._measured is not None:
+            out["sit_down_joint_error_rad"] = round(float(np.abs(self._measured.q - self.safety.q_sit).max()), 4)
+        return out
 
     # --- the loop --------------------------------------------------------------------------
     def cycle(self, now: float) -> MotorCommand:
         """Take pending packets, run the safety layer, send the result; returns what was sent."""
         self.drain(now)
-        with self._lock:
-            desired, estop = self._desired, self._estop
+        desired, estop = self._command(now)
         command, report = self.safety.step(now, self._measured, desired, estop)
         try:
             packet = self._damping_packet if command is self.safety.damping else codec.encode_low_cmd(to_low_cmd(command))
@@ -221,14 +239,26 @@ class Go1Link:
             if state is None:
                 self.counters[f"rejected_{reason}"] += 1
                 continue
-            vec = low_state_vector(state, self.hw)
             j = slice(0, NUM_JOINTS)
             self._measured = Measured(now, state.q[j], state.dq[j], state.tau_est[j])
-            with self._lock:
-                self.counters["dropped_states"] += len(self._states) == self._states.maxlen
-                self._states.append((now, vec))
+            self._deliver(now, low_state_vector(state, self.hw))
+            self.timer.packet(now)
             self.counters["accepted"] += 1
             self._first_state.set()
+
+    def _command(self, now: float) -> tuple[Desired | None, bool]:
+        """This cycle's desired action and e-stop (and a requested sit-down starts here)."""
+        if self._sit_requested and not self._sitting:
+            self.safety.sit_down(now)
+            self._sitting = True
+        with self._lock:
+            return self._desired, self._estop
+
+    def _deliver(self, now: float, low_state: np.ndarray) -> None:
+        """Queue a valid state for the diagram."""
+        with self._lock:
+            self.counters["dropped_states"] += len(self._states) == self._states.maxlen
+            self._states.append((now, low_state))
 
     def _send(self, packet: bytes) -> None:
         try:
@@ -242,8 +272,7 @@ class Go1Link:
         deadline = self.clock()
         while not self._stop.is_set():
             now = self.clock()
-            self._times[self._n_cycles % TIMING_RING] = now
-            self._n_cycles += 1
+            self.timer.cycle(now, deadline)
             try:
                 self.cycle(now)
             except Exception:  # a bug must not stop the loop: log it and send damping

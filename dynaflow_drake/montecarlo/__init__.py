@@ -1,6 +1,7 @@
-"""Push-recovery Monte Carlo: seeded random pushes over methods x (actions_per_plan, flow_steps) cells.
+"""Robustness Monte Carlo: seeded disturbances over methods x controller-setting cells x disturbance sweep points.
 
-`spec` reads the Monte Carlo section (its own YAML file, see docs/montecarlo.md), `runner` runs the trials
-in spawned worker processes and keeps results.jsonl resumable, `report` writes summary.json and the figure,
-`commands` is the `dynaflow montecarlo` CLI.
+`spec` reads the Monte Carlo spec (its own YAML file, see docs/montecarlo.md), `runner` keeps results.jsonl
+resumable and runs the Drake engine in spawned workers, `batched` runs chunks of trials as JAX/MJX batches,
+`ray_backend` runs chunks as Ray tasks, `report` writes summary.json and the figures, `commands` is the
+`dynaflow montecarlo` CLI.
 """

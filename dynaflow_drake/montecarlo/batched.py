@@ -1,12 +1,17 @@
 """The batched backend: all trials of one Monte Carlo cell stepped together in JAX/MJX.
 
-It reproduces the Drake trial (station.build_diagram) tick by tick. At control tick k, in the order of
-systems/planner_system.py: a pending plan takes effect at its tick; on ticks k % actions_per_plan == 0 the
-flow model plans for every trial at once from x_k and c(x_k, command(t_k)), trial i's noise drawn from the
-key plan_key(seed_i, k // actions_per_plan) (so each trial's noise equals its Drake run's); the action is
-plan[k - plan start] (0 without a plan); then one vmapped MJX control step with the trial's pushes as a
-world-frame force on the trunk CoM (xfrc_applied, as MujocoGo1Plant applies `applied_wrench`). Trials are
-judged as systems/runner.py does: the run stops at the first progress chunk that ends in a failed state.
+It reproduces the Drake trial (station.build_diagram) tick by tick, with the receding-horizon core that
+systems/planner_system.py runs (control.receding_horizon): on its planning ticks the flow model plans for
+every trial at once from x_k and c(x_k, command(t_k)), trial i's noise drawn from the key
+plan_key(seed_i, k // actions_per_plan) (so each trial's noise equals its Drake run's); the core gives each
+trial's action; then one vmapped MJX control step with the trial's pushes as a world-frame force on the trunk
+CoM (xfrc_applied, as MujocoGo1Plant applies `applied_wrench`). Trials are judged as systems/runner.py does
+(robot.failure's criterion): the run stops at the first progress chunk that ends in a failed state.
+
+The other disturbances run the Drake diagram's definitions (systems.disturbances, realized per trial by
+station.realize_disturbances): the planner sees the DelayLine's output with EstimateNoise's noise, the plant
+gets the CommandLink's output, and trials with plant parameters step MJX models whose changed fields
+(apply_plant_params' edits, read from each trial's edited MuJoCo model) are vmapped per trial.
 """
 
 from __future__ import annotations
@@ -21,19 +26,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dynaflow_drake import scenario as sc
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.control.receding_horizon import RecedingHorizon
 from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.montecarlo.spec import Config, Push, Spec
-from dynaflow_drake.physics.model import model_hash
-from dynaflow_drake.physics.mjx_rollout import jitted_step
+from dynaflow_drake.montecarlo.runner import make_record, trial_extra, trial_scenario
+from dynaflow_drake.montecarlo.spec import Config, Point, Push, Spec
+from dynaflow_drake.physics.model import load_model
+from dynaflow_drake.physics.mjx_rollout import get_physics, jitted_step
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
-from dynaflow_drake.station import command_segments, initial_state, realize_pushes
+from dynaflow_drake.robot.failure import failure_limits
+from dynaflow_drake.composition.station import Disturbances, command_segments, initial_state, realize_disturbances
+from dynaflow_drake.systems import disturbances as dist
 from dynaflow_drake.systems.command_source import command_at
 from dynaflow_drake.systems.disturbances import PushDisturbance
 from dynaflow_drake.systems.planner_system import plan_key
-from dynaflow_drake.systems.runner import PROGRESS_STEPS
+from dynaflow_drake.composition.runner import PROGRESS_STEPS
 
 BACKEND = "batched"
 
@@ -62,18 +71,6 @@ def check_scenario(scenario: sc.Scenario) -> None:
                              "use --backend drake")
 
 
-def trial_scenario(scenario: sc.Scenario, config: Config, push: Push, seed: int) -> sc.Scenario:
-    """The scenario of one trial, as the Drake runner builds it (montecarlo/runner.py _run_trial), validated."""
-    pushes = [*scenario.disturbances, sc.Push(**dataclasses.asdict(push))]
-    s = dataclasses.replace(scenario, random_seed=seed, disturbances=pushes)
-    if config.checkpoint is not None:
-        planner = dataclasses.replace(s.controller.planner, checkpoint=config.checkpoint, flow_steps=config.flow_steps)
-        s.controller = dataclasses.replace(s.controller, planner=planner, replan_period=None,
-                                           actions_per_plan=config.actions_per_plan)
-    sc.validate(s, cfg=sc.robot_config(s))
-    return s
-
-
 @functools.lru_cache(maxsize=8)
 def flow_sampler(checkpoint: str, flow_steps: int, cfg: Go1Config):
     """plan(x0 (B,37), c (B,39), keys (B,) ints) -> (actions (B,H,12), finite (B,)), compiled per batch size.
@@ -81,14 +78,12 @@ def flow_sampler(checkpoint: str, flow_steps: int, cfg: Go1Config):
     The checkpoint's flow model sampled as FlowPlanner.plan_batch does (x0's base xy at the origin, float32),
     trial b's noise initial_noise(PRNGKey(keys[b]), 1): the per-trial planner's noise for the same key."""
     from dynaflow_drake.flow.checkpoint import load_checkpoint
-    from dynaflow_drake.flow.planner import model_from_checkpoint
+    from dynaflow_drake.flow.planner import check_planner_robot, model_from_checkpoint
     from dynaflow_drake.flow.sampler import initial_noise, sample
 
     ckpt = load_checkpoint(Path(checkpoint))
     model = model_from_checkpoint(ckpt)
-    same_robot = model_hash(dataclasses.replace(model.robot, keyframe=cfg.keyframe)) == model_hash(cfg)
-    if not same_robot or model.horizon != cfg.horizon:
-        raise UserInputError(f"{checkpoint}: the planner's robot model/conventions or horizon differ from robot.model")
+    check_planner_robot(model.robot, model.horizon, cfg, checkpoint)
     params = jax.device_put(ckpt.ema_params)
 
     @jax.jit
@@ -108,16 +103,76 @@ def flow_sampler(checkpoint: str, flow_steps: int, cfg: Go1Config):
     return plan
 
 
-def push_forces(trials: list[sc.Scenario], control_dt: float, ticks: int) -> np.ndarray:
+def push_forces(realized: list[Disturbances], control_dt: float, ticks: int) -> np.ndarray:
     """(B, ticks, 3) world force on the trunk at each tick, from the trials' PushDisturbance systems."""
-    out = np.zeros((len(trials), ticks, 3))
-    for b, s in enumerate(trials):
-        system = PushDisturbance(realize_pushes(s), control_dt)
+    out = np.zeros((len(realized), ticks, 3))
+    for b, r in enumerate(realized):
+        system = PushDisturbance(r.pushes, control_dt)
         context = system.CreateDefaultContext()
         for k in range(ticks):
             context.SetTime(k * control_dt)
             out[b, k] = system.get_output_port().Eval(context)[3:]
     return out
+
+
+_PROBE = dist.PlantParams(np.full(12, 0.9), np.full(12, 0.9), 1.0, np.full(3, 0.01), 0.5, 5.0, 30.0)
+
+
+def _leaf_value(m, path: str) -> np.ndarray:
+    for name in path.strip(".").split("."):
+        m = getattr(m, name)
+    return np.asarray(m)
+
+
+@functools.lru_cache(maxsize=2)
+def _varying_leaves(cfg: Go1Config) -> tuple[tuple[int, str], ...]:
+    """(leaf index, key path) of the mjx.Model leaves that apply_plant_params changes, found by making every
+    change once; each leaf must equal the edited MuJoCo model's field of that name (checked here)."""
+    from dynaflow_drake.physics.mjx_import import mjx
+
+    edited = dist.apply_plant_params(load_model(cfg), _PROBE)
+    base = jax.tree_util.tree_flatten_with_path(get_physics(cfg).model)[0]
+    put = jax.tree_util.tree_leaves(mjx.put_model(edited, impl="jax"))
+    out = []
+    for i, ((path, a), b) in enumerate(zip(base, put)):
+        if not np.array_equal(np.asarray(a), np.asarray(b)):
+            name = jax.tree_util.keystr(path)
+            if not np.array_equal(np.asarray(b), _leaf_value(edited, name).astype(np.asarray(b).dtype)):
+                raise RuntimeError(f"mjx.Model leaf {name} is not the MuJoCo model's field of that name")
+            out.append((i, name))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=2)
+def _model_step(cfg: Go1Config):
+    """A jitted batched step f(x (B,37), u (B,12), force (B,3), varying) where varying holds each trial's values
+    of the _varying_leaves (B, ...), in that order."""
+    phys = get_physics(cfg)
+    leaves, treedef = jax.tree_util.tree_flatten(phys.model)
+    index = [i for i, _ in _varying_leaves(cfg)]
+
+    def one(x, u, f, varying):
+        model = list(leaves)
+        for i, v in zip(index, varying):
+            model[i] = v
+        return phys.step(x, u, f, jax.tree_util.tree_unflatten(treedef, model))
+
+    return jax.jit(jax.vmap(one))
+
+
+def plant_step(cfg: Go1Config, realized: list[Disturbances]):
+    """step(x, u, force) for the trials: jitted_step unless some trial's plant parameters change the model."""
+    step = jitted_step(cfg)
+    if all(r.plant is None for r in realized):
+        return step
+    leaves = jax.tree_util.tree_leaves(get_physics(cfg).model)
+    fields = _varying_leaves(cfg)
+    models = [load_model(cfg) if r.plant is None else dist.apply_plant_params(load_model(cfg), r.plant) for r in realized]
+    varying = tuple(np.stack([_leaf_value(m, name) for m in models]).astype(np.asarray(leaves[i]).dtype) for i, name in fields)
+    if all(np.array_equal(v, np.broadcast_to(np.asarray(leaves[i]), v.shape)) for v, (i, _) in zip(varying, fields)):
+        return step  # every edit was the identity: the plain step, bit for bit
+    model_step, varying = _model_step(cfg), tuple(jnp.asarray(v) for v in varying)
+    return lambda x, u, f: model_step(x, u, f, varying)
 
 
 def stop_checks(duration: float, control_dt: float) -> dict[int, float]:
@@ -131,41 +186,56 @@ def stop_checks(duration: float, control_dt: float) -> dict[int, float]:
 def rollout_cell(scenario: sc.Scenario, config: Config, pushes: list[Push], seeds: list[int],
                  progress: bool = False) -> Rollout:
     """Simulate one cell's trials (push i and planner seed i per trial) together and judge them."""
+    trials = [trial_scenario(scenario, config, p, s) for p, s in zip(pushes, seeds)]
+    return rollout_trials(trials, f"{config.method} {config.cell}", progress)
+
+
+def rollout_trials(trials: list[sc.Scenario], desc: str = "trials", progress: bool = False) -> Rollout:
+    """Simulate validated trial scenarios that differ only in random_seed and disturbances, as one batch.
+
+    Controller !DynaFlow (its planner checkpoint and settings) or !HoldPose; each trial's planner noise keys
+    come from its random_seed."""
     from tqdm import tqdm
 
+    scenario = trials[0]
     check_scenario(scenario)
-    trials = [trial_scenario(scenario, config, p, s) for p, s in zip(pushes, seeds)]
-    cfg, ctrl = sc.robot_config(scenario), trials[0].controller
+    cfg, ctrl = sc.robot_config(scenario), scenario.controller
     dt, B, H = cfg.control_dt, len(trials), cfg.horizon
     ticks = math.ceil(scenario.duration / dt - 1e-9)
-    force = push_forces(trials, dt, ticks)
+    realized = [realize_disturbances(s) for s in trials]
+    force = push_forces(realized, dt, ticks)
     segments = command_segments(scenario)
-    step = jitted_step(cfg)  # with the pushes as the trunk force
-    plan = None if config.checkpoint is None else flow_sampler(config.checkpoint, config.flow_steps, cfg)
-    latency = 0 if plan is None else ctrl.latency_ticks
+    step = plant_step(cfg, realized)  # with the pushes as the trunk force
+    core = plan = None
+    if isinstance(ctrl, sc.DynaFlow):
+        checkpoint = sc.resolve_path(ctrl.planner.checkpoint, "controller.planner.checkpoint", "DynaFlow checkpoint")
+        plan = flow_sampler(str(checkpoint), ctrl.planner.flow_steps, cfg)
+        core = RecedingHorizon(B, H, ctrl.actions_per_plan, ctrl.latency_ticks, dtype=np.float32)
+    seeds = [s.random_seed for s in trials]
     fixed = None if plan is None else ctrl.planner.fixed_noise_seed
-    height, up_z = cfg.fail_height_push if scenario.failure == "push" else cfg.fail_height_tracking, cfg.fail_min_up_z
+    height, up_z = failure_limits(cfg, scenario.failure)
     checks = stop_checks(scenario.duration, dt) if scenario.stop_on_failure else {}
 
     x = np.tile(initial_state(scenario.robot, cfg), (B, 1)).astype(np.float32)
+    delay, noise, link = _planner_input_and_link(realized, seeds, x)
     X, U = np.empty((B, ticks + 1, S.STATE_DIM), np.float32), np.zeros((B, ticks, S.ACTION_DIM), np.float32)
     X[:, 0] = x
-    active, start = np.zeros((B, H, S.ACTION_DIM), np.float32), np.full(B, -H)  # start -H: no plan, hold 0
-    pending = {}  # tick a plan takes effect -> (actions, usable, tick it was requested)
     stop, t_end = np.full(B, ticks), np.full(B, scenario.duration)
     stopped = np.zeros(B, bool)
-    for k in tqdm(range(ticks), desc=f"{config.method} {config.cell}", unit="tick", leave=False, disable=not progress):
-        if plan is not None and k % ctrl.actions_per_plan == 0:
-            command = command_at(segments, k * dt)
-            c = conditioning(x.astype(np.float64), np.full(B, int(round(command[0]))), np.tile(command[1:], (B, 1)))
-            keys = [fixed if fixed is not None else plan_key(s, k // ctrl.actions_per_plan) for s in seeds]
-            pending[k + latency] = (*plan(x, c, keys), k)
-        if k in pending:  # a plan with a NaN/inf is not used: that trial keeps its last plan
-            actions, usable, requested = pending.pop(k)
-            active[usable], start[usable] = actions[usable], requested
-        i = k - start
-        U[:, k] = np.where((i < H)[:, None], active[np.arange(B), np.minimum(i, H - 1)], 0.0)
-        x = X[:, k + 1] = np.asarray(step(x, U[:, k], force[:, k].astype(np.float32)))
+    for k in tqdm(range(ticks), desc=desc, unit="tick", leave=False, disable=not progress):
+        if core is not None:
+            seen = x if delay is None else delay.output(x)
+            if delay is not None:
+                delay.push(x)
+            if core.wants_plan(k):  # a plan with a NaN/inf is not used: that trial keeps its last plan
+                command = command_at(segments, k * dt)
+                seen = seen.astype(np.float64) if noise is None else noise.apply(k, seen)
+                c = conditioning(seen, np.full(B, int(round(command[0]))), np.tile(command[1:], (B, 1)))
+                keys = [fixed if fixed is not None else plan_key(s, k // ctrl.actions_per_plan) for s in seeds]
+                core.submit(k, *plan(seen, c, keys))
+            U[:, k] = core.action(k)
+        applied = U[:, k] if link is None else link.step(k, U[:, k])
+        x = X[:, k + 1] = np.asarray(step(x, applied, force[:, k].astype(np.float32)))
         if k + 1 in checks:
             new = ~stopped & S.failed(x, height, up_z)
             stop[new], t_end[new] = k + 1, checks[k + 1]
@@ -182,15 +252,29 @@ def rollout_cell(scenario: sc.Scenario, config: Config, pushes: list[Push], seed
     return Rollout(X, U, survived, fall, hmin, distance)
 
 
-def run_cell(scenario: sc.Scenario, config: Config, spec: Spec, trials: list[int],
-             progress: bool = False) -> list[dict]:
-    """results.jsonl records of the given trials of one cell (wall_s: the cell's wall time per trial)."""
+def _planner_input_and_link(realized: list[Disturbances], seeds: list[int], x0: np.ndarray):
+    """The trials' DelayLine (observation latency), EstimateNoise and CommandLink, each None if no trial has it."""
+    none = dist.LatencySpec(0, 0, 0.0, 0.0, 1)
+    lat = [r.latency or (0, none) for r in realized]
+    delay = link = noise = None
+    if any(spec.observation_ticks for _, spec in lat):
+        delay = dist.DelayLine([spec.observation_ticks for _, spec in lat], x0, x0.dtype)
+    if any(r.latency is not None for r in realized):
+        link = dist.CommandLink([spec for _, spec in lat], seeds, [i for i, _ in lat], dtype=np.float32)
+    if any(r.noise is not None for r in realized):
+        noise = dist.EstimateNoise([r.noise[1] if r.noise else None for r in realized], seeds,
+                                   [r.noise[0] if r.noise else 0 for r in realized])
+    return delay, noise, link
+
+
+def run_chunk(scenario: sc.Scenario, spec: Spec, config: Config, items: list[tuple[Point, int]], progress: bool = False,
+              checkpoint: str | None = None) -> list[dict]:
+    """results.jsonl records of one chunk's (point, trial) items of a config, simulated as one batch (wall_s: the
+    chunk's wall time per trial). `checkpoint`: where this process finds config.checkpoint (the records keep config's)."""
     t0 = time.perf_counter()
-    pushes, seeds = [spec.draw_push(i) for i in trials], [spec.trial_seed(i) for i in trials]
-    r = rollout_cell(scenario, config, pushes, seeds, progress)
-    wall = (time.perf_counter() - t0) / len(trials)
-    return [{"method": config.method, "cell": config.cell, "trial": i, "config": dataclasses.asdict(config),
-             "seed": seed, "push": dataclasses.asdict(push), "survived": bool(r.survived[b]),
-             "fall_time": r.fall_time[b], "base_height_min": float(r.base_height_min[b]), "distance": float(r.distance[b]), "wall_s": wall,
-             "backend": BACKEND}
-            for b, (i, push, seed) in enumerate(zip(trials, pushes, seeds))]
+    local = config if checkpoint is None else dataclasses.replace(config, checkpoint=checkpoint)
+    trials = [trial_scenario(scenario, local, spec.draw_push(i), spec.trial_seed(i), trial_extra(spec, p)) for p, i in items]
+    r = rollout_trials(trials, f"{config.method} {config.cell}", progress)
+    wall = (time.perf_counter() - t0) / len(items)
+    return [make_record(config, p, i, spec.draw_push(i), spec.trial_seed(i), r.survived[b], r.fall_time[b],
+                        r.base_height_min[b], r.distance[b], wall, BACKEND) for b, (p, i) in enumerate(items)]

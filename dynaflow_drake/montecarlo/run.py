@@ -1,25 +1,30 @@
-"""The whole Monte Carlo run: load scenario and spec, run the missing trials, write summary.json and the figure."""
+"""The whole Monte Carlo run: load scenario and spec, run the missing trials, write summary.json and the figures."""
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
 from dynaflow_drake.montecarlo import report
-from dynaflow_drake.montecarlo.runner import RESULTS, append_results, check_meta, read_results, run_trials, trial_key
+from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, key_of, read_results, run_trials,
+                                              trial_key)
 from dynaflow_drake.montecarlo.spec import default_spec_path, load_spec
 
-BACKENDS = ("drake", "batched")  # drake: a Drake diagram per trial, in workers; batched: one MJX batch per cell
+# drake: a Drake diagram per trial, in spawned workers; batched: one MJX batch per chunk; ray: chunks as Ray tasks
+BACKENDS = ("drake", "batched", "ray")
 
 
 def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None, trials: int | None = None,
-                   workers: int = 1, overrides=(), progress: bool = True, backend: str = "drake") -> tuple[dict, str]:
-    """Run (or resume) the Monte Carlo of a scenario into `out`; returns (summary, printed table and timing)."""
-    from dynaflow_drake import scenario as sc
+                   workers: int | None = None, overrides=(), progress: bool = True, backend: str = "drake",
+                   engine: str = "drake", chunk: int | None = None, address: str | None = None) -> tuple[dict, str]:
+    """Run (or resume) the Monte Carlo of a scenario into `out`; returns (summary, printed table and timing).
+
+    engine: what runs a Ray task's chunk (drake or batched); chunk: (point, trial) items per batch or Ray task
+    (batched default: all of a config's; Ray + drake default: 4); address: a Ray cluster (None: a local one)."""
+    from dynaflow_drake.composition import scenario as sc
 
     scenario_path, out = Path(scenario_path), Path(out)
     scenario = sc.load_scenario(scenario_path, overrides=overrides)
@@ -31,16 +36,25 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
         raise UserInputError(f"{scenario_path}: robot: expected !MujocoGo1 (simulation) for a Monte Carlo")
     if backend not in BACKENDS:
         raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
-    if backend == "batched":
+    if backend == "ray":
+        from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray
+
+        if engine not in ENGINES:
+            raise UserInputError(f"--engine: expected one of {list(ENGINES)}, got {engine!r}")
+        import_ray()
+    batched = backend == "batched" or (backend == "ray" and engine == "batched")
+    if batched:
         from dynaflow_drake.montecarlo.batched import check_scenario
 
         check_scenario(scenario)
     spec_path = Path(spec_path) if spec_path is not None else default_spec_path(scenario_path)
     cfg = sc.robot_config(scenario)
-    spec = load_spec(spec_path, horizon=cfg.horizon - (0 if hold else scenario.controller.latency_ticks),
-                     need_methods=not hold)
+    spec = load_spec(spec_path, horizon=cfg.horizon, need_methods=not hold,
+                     latency_ticks=0 if hold else scenario.controller.latency_ticks)
     if hold and spec.methods:
         raise UserInputError(f"{spec_path}: methods: a !HoldPose scenario has no planner; leave methods out")
+    if hold and spec.latency_ticks is not None:
+        raise UserInputError(f"{spec_path}: grid.latency_ticks: a !HoldPose scenario has no planner; leave it out")
     methods = {}
     for m, ck in spec.methods.items():
         key = f"{spec_path}: methods.{m}"
@@ -48,27 +62,51 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
         _check_trained_method(Path(methods[m]), key, m)
     spec = dataclasses.replace(spec, methods=methods)
     trials = trials if trials is not None else spec.trials
-    configs = spec.configs(hold)
+    configs, points = spec.configs(hold), spec.points()
     scenario.visualization.replay_html = False
-    done = {trial_key(r) for r in _own_results(out, backend)}
-    todo = sum((c.method, c.cell, i) not in done for c in configs for i in range(trials))
+    _check_points(scenario, spec, configs, points, spec_path)
+    records = _own_results(out, "batched" if batched else "drake")
+    done = {trial_key(r) for r in records}
+    todo = sum(key_of(c, p, i) not in done for c in configs for p in points for i in range(trials))
     t0 = time.perf_counter()
     if backend == "drake":
-        records = run_trials(spec, configs, sc.dump_scenario(scenario), out, trials, workers, progress)
+        records = run_trials(spec, configs, points, sc.dump_scenario(scenario), out, trials, workers or 1, progress)
+    elif backend == "batched":
+        records = _run_cells(spec, configs, points, scenario, out, trials, chunk, progress)
     else:
-        records = _run_cells(spec, configs, scenario, out, trials, progress)
+        from dynaflow_drake.montecarlo.ray_backend import run_ray
+
+        size = chunk if chunk is not None else (None if batched else 4)
+        records = run_ray(spec, configs, points, sc.dump_scenario(scenario), out, trials, engine, size, workers, address,
+                          progress)
     wall = time.perf_counter() - t0
-    summary = report.summarize(records, configs, trials)
+    summary = report.summarize(records, configs, points, trials, spec.sweeps)
     summary.update(scenario=str(scenario_path), spec=str(spec_path), seed=spec.seed, push=spec.push)
     write_json_atomic(out / "summary.json", summary)
     write_bytes_atomic(out / "survival.png", report.figure_png(summary))
-    timing = (f"{backend} backend: {todo} trials in {wall:.1f} s ({60 * todo / wall:.1f} trials/min)" if todo
-              else f"{backend} backend: nothing to run (all {len(records)} trials in {out / RESULTS})")
+    if spec.sweeps:
+        write_bytes_atomic(out / "curves.png", report.curves_png(summary))
+    name = backend + (f" ({engine} engine)" if backend == "ray" else "")
+    timing = (f"{name} backend: {todo} trials in {wall:.1f} s ({60 * todo / wall:.1f} trials/min)" if todo
+              else f"{name} backend: nothing to run (all {len(records)} trials in {out / RESULTS})")
     return summary, report.table(summary) + "\n" + timing
 
 
+def _check_points(scenario, spec, configs, points, spec_path: Path) -> None:
+    """Every (config, point) trial scenario must validate; a failure names the spec (e.g. two entries of a kind)."""
+    from dynaflow_drake.montecarlo.runner import trial_extra, trial_scenario
+
+    for c in configs:
+        for p in points:
+            try:
+                trial_scenario(scenario, c, spec.draw_push(0), spec.trial_seed(0), trial_extra(spec, p))
+            except UserInputError as e:
+                where = "disturbances" if p.sweep is None else f"sweeps.{p.sweep}"
+                raise UserInputError(f"{spec_path}: {where}: with the scenario's entries, {e}") from None
+
+
 def _own_results(out: Path, backend: str) -> list[dict]:
-    """results.jsonl records so far; refuse a folder holding another backend's (records without one are Drake's)."""
+    """results.jsonl records so far; refuse a folder holding another engine's (records without one are Drake's)."""
     records = read_results(out / RESULTS)
     other = {r.get("backend", "drake") for r in records} - {backend}
     if other:
@@ -76,32 +114,33 @@ def _own_results(out: Path, backend: str) -> list[dict]:
     return records
 
 
-def _run_cells(spec, configs, scenario, out: Path, trials: int, progress: bool) -> list[dict]:
-    """The batched backend: each cell's missing trials as one batch, appended to results.jsonl when the cell ends."""
+def _run_cells(spec, configs, points, scenario, out: Path, trials: int, chunk: int | None, progress: bool) -> list[dict]:
+    """The batched backend: each chunk with a missing trial as one batch; its missing records appended when it ends."""
     from tqdm import tqdm
 
-    from dynaflow_drake import scenario as sc
-    from dynaflow_drake.montecarlo.batched import run_cell
+    from dynaflow_drake.composition import scenario as sc
+    from dynaflow_drake.montecarlo.batched import run_chunk
 
     out.mkdir(parents=True, exist_ok=True)
     check_meta(out, spec, sc.dump_scenario(scenario))
     path = out / RESULTS
     records = {trial_key(r): r for r in read_results(path)}
-    for c in tqdm(configs, desc="cells", unit="cell", disable=not progress):
-        todo = [i for i in range(trials) if (c.method, c.cell, i) not in records]
-        if todo:
-            new = run_cell(scenario, c, spec, todo, progress)
-            with open(path, "a") as f:
-                append_results(f, new)
-            records.update((trial_key(r), r) for r in new)
-    return [records[(c.method, c.cell, i)] for c in configs for i in range(trials)]
+    for config, items in tqdm(chunks(configs, points, trials, set(records), chunk), desc="chunks", unit="chunk",
+                              disable=not progress):
+        new = [r for r in run_chunk(scenario, spec, config, items, progress) if trial_key(r) not in records]
+        with open(path, "a") as f:
+            append_results(f, new)
+        records.update((trial_key(r), r) for r in new)
+    return [records[key_of(c, p, i)] for c in configs for p in points for i in range(trials)]
 
 
 def _check_trained_method(path: Path, key: str, method: str) -> None:
     """A method key must name the method its checkpoint was trained with (checkpoint.json train_config)."""
+    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: only when a spec names checkpoints
+
     try:
-        trained = json.loads((path / "checkpoint.json").read_text())["train_config"]["method"]
-    except (OSError, ValueError, KeyError, TypeError):
-        raise UserInputError(f"{key}: {path} is not a checkpoint folder (no readable checkpoint.json)") from None
+        trained = read_manifest(path)["train_config"]["method"]
+    except UserInputError as e:
+        raise UserInputError(f"{key}: {e}") from None
     if trained != method:
         raise UserInputError(f"{key}: {path} was trained as {trained!r}, expected {method!r}")

@@ -10,11 +10,12 @@ def register(subparsers, bench) -> None:
     info = model.add_parser("info", help="print the model's key numbers as one JSON object")
     info.set_defaults(func=_model_info)
 
-    physics = bench.add_parser("physics", help="time Φ: MJX and MuJoCo C forward, gradient, batched throughput")
+    physics = bench.add_parser("physics", help="time Φ: MJX and MuJoCo C forward, gradient, batched throughput against bare mjx.step")
     physics.add_argument("--horizon", type=int, default=16)
     physics.add_argument("--batch-sizes", type=int, nargs="+", default=[1, 16, 64, 256])
     physics.add_argument("--repeats", type=int, default=10)
     physics.add_argument("--no-grad", action="store_true", help="skip the gradient (its compile takes ~1 min on CPU)")
+    physics.add_argument("--no-mujoco-c", action="store_true", help="skip the batched MuJoCo C column (slow at GPU batch sizes)")
     physics.set_defaults(func=_bench_physics)
 
 

@@ -48,21 +48,29 @@ class MjxPhysics:
             self.model = mjx.put_model(self.mj_model, impl="jax")
             self._data0 = mjx.make_data(self.model)
 
-    def step(self, x, u, trunk_force=None):
+    def data(self, x, u):
+        """mjx.Data at state x (37,) holding the joint targets of action u (12,); every other field at its default."""
+        return self._data0.replace(qpos=x[: S.NQ], qvel=x[S.NQ :], ctrl=self.cfg.action_to_target(u, xp=jnp))
+
+    def step(self, x, u, trunk_force=None, model=None):
         """One control step: x (37,), u (12,) -> next state (37,).
 
         trunk_force (3,), optional: a world-frame force on the trunk's centre of mass held over the step
-        (xfrc_applied, the field MujocoGo1Plant's applied_wrench input sets); None leaves the graph as Φ's."""
+        (xfrc_applied, the field MujocoGo1Plant's applied_wrench input sets); None leaves the graph as Φ's.
+        model, optional: an mjx.Model of the same structure to step instead of self.model (e.g. with
+        disturbed parameters)."""
         with jax.default_matmul_precision("highest"):
-            d = self._data0.replace(qpos=x[: S.NQ], qvel=x[S.NQ :])
-            d = d.replace(ctrl=self.cfg.action_to_target(u, xp=jnp))
+            d = self.data(x, u)
             if trunk_force is not None:
                 d = d.replace(xfrc_applied=d.xfrc_applied.at[body_id(self.mj_model, "trunk"), :3].set(trunk_force))
-            d = _substeps(self.model, d, self.cfg.substeps)
+            d = _substeps(self.model if model is None else model, d, self.cfg.substeps)
             return jnp.concatenate([d.qpos, d.qvel])
 
-    def rollout(self, x0, U):
-        """Φ(x0, U): x0 (37,), U (H, 12) -> X (H, 37), the states after each action."""
+    def rollout(self, x0, U, unroll: int = 1):
+        """Φ(x0, U): x0 (37,), U (H, 12) -> X (H, 37), the states after each action.
+
+        unroll: control steps per iteration of the scan over the horizon (same result; fewer loop
+        iterations trade compile time for step latency on a GPU)."""
         S.check_state(x0, "x0", batch=False)
         if U.ndim != 2 or U.shape[-1] != S.ACTION_DIM:
             raise UserInputError(f"U: expected shape (H, 12), got {tuple(U.shape)}")
@@ -73,15 +81,15 @@ class MjxPhysics:
             x = self.step(x, u)
             return x, x
 
-        _, X = jax.lax.scan(body, x0, U)
+        _, X = jax.lax.scan(body, x0, U, unroll=unroll)
         return X
 
-    def rollout_batch(self, x0, U):
+    def rollout_batch(self, x0, U, unroll: int = 1):
         """Batched Φ: x0 (B, 37), U (B, H, 12) -> X (B, H, 37)."""
         S.check_state(x0, "x0", batch=True)
         if U.ndim != 3 or U.shape[0] != x0.shape[0] or U.shape[-1] != S.ACTION_DIM:
             raise UserInputError(f"U: expected shape ({x0.shape[0]}, H, 12), got {tuple(U.shape)}")
-        return jax.vmap(self.rollout)(x0, U)
+        return jax.vmap(lambda x, u: self.rollout(x, u, unroll))(x0, U)
 
 
 def _substeps(model, d, n: int):

@@ -5,6 +5,9 @@ The action u in [-1, 1]^12 is a residual joint-position target:
 q_target = clip(nominal_pose + action_scale * u, joint_lower, joint_upper), tracked by a
 motor PD law tau = clip(kp (q_target - q) - kd qdot, -torque_limit, torque_limit) inside
 every physics substep. Each action is held for control_dt = substeps * timestep.
+action_scale is a per-model setting (ACTION_SCALES): it is part of the conventions every dataset and
+checkpoint records and of the model hash, so Φ, the plants and the hardware safety layer use the
+checkpoint's value and a robot that disagrees is refused.
 """
 
 from __future__ import annotations
@@ -27,6 +30,12 @@ def _per_leg(hip: float, thigh: float, calf: float) -> tuple[float, ...]:
     return (hip, thigh, calf) * len(LEGS)
 
 
+# Named action scales (rad per unit u, per joint). "default": trot/bound (the Simulation Rollouts). "gallop":
+# the retargeted German Shepherd gallop, whose joint angles lie up to 0.70 (hip), 1.44 (thigh) and 0.65 (calf)
+# rad from the nominal pose (docs/mocap.md): |u| <= 1 then reaches them with >= 10 % to spare.
+ACTION_SCALES = {"default": _per_leg(0.3, 0.5, 0.5), "gallop": _per_leg(0.8, 1.6, 0.8)}
+
+
 @dataclasses.dataclass(frozen=True)
 class Go1Config:
     """Robot conventions; every number used by physics, data, planner and hardware lives here."""
@@ -35,7 +44,7 @@ class Go1Config:
     keyframe: str = "home"
     joint_names: tuple[str, ...] = JOINT_NAMES
     nominal_pose: tuple[float, ...] = _per_leg(0.0, 0.9, -1.8)
-    action_scale: tuple[float, ...] = _per_leg(0.3, 0.5, 0.5)
+    action_scale: tuple[float, ...] = ACTION_SCALES["default"]
     kp: float = 40.0
     kd: float = 0.7
     torque_limit: tuple[float, ...] = _per_leg(23.7, 23.7, 35.55)
@@ -54,6 +63,19 @@ class Go1Config:
                 raise ValueError(f"Go1Config.{name}: expected 12 values, got {len(getattr(self, name))}")
         if self.substeps < 1:
             raise ValueError(f"Go1Config.substeps: expected >= 1, got {self.substeps}")
+        if not all(np.isfinite(s) and s > 0 for s in self.action_scale):
+            raise ValueError(f"Go1Config.action_scale: expected 12 positive numbers, got {list(self.action_scale)}")
+
+    def with_action_scale(self, scale) -> "Go1Config":
+        """This config with another action scale: a name of ACTION_SCALES or 12 numbers (UserInputError otherwise)."""
+        from dynaflow_drake.errors import UserInputError
+
+        try:
+            values = ACTION_SCALES[scale] if isinstance(scale, str) else tuple(float(s) for s in scale)
+            return dataclasses.replace(self, action_scale=values)
+        except (KeyError, TypeError, ValueError) as e:
+            raise UserInputError(f"action_scale: expected one of {sorted(ACTION_SCALES)} or 12 positive numbers, "
+                                 f"got {scale!r} ({e})") from None
 
     @property
     def timestep(self) -> float:

@@ -30,6 +30,17 @@ GROUPS = {
     "joint_velocity": JOINT_VEL,
 }
 
+# Finer groups a training config may weight on top of GROUPS (applied after them): the speed-carrying
+# dimensions (base x/y and planar velocity) and the small-spread ones (height, roll/pitch, vertical velocity).
+SUBGROUPS = {
+    "base_xy": slice(0, 2),
+    "base_height": slice(2, 3),
+    "roll_pitch": slice(4, 6),  # quaternion x, y
+    "base_linvel_xy": slice(19, 21),
+    "base_linvel_z": slice(21, 22),
+    "base_angvel": slice(22, 25),
+}
+
 
 def check_state(x, name: str = "x0", batch: bool | None = None) -> None:
     """Raise ValueError naming the expected shape unless x is (37,) or (B, 37)."""

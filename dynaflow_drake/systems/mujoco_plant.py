@@ -17,13 +17,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from dynaflow_drake.physics.model import body_id, foot_contact_forces, foot_geom_ids, keyframe_state, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
+from dynaflow_drake.robot.low_level import LOW_CMD_SIZE, LOW_STATE_SIZE
 
-LOW_CMD_SIZE = 60  # [q* (12), dq* (12), kp (12), kd (12), tau_ff (12)], motor order FR, FL, RR, RL
-LOW_STATE_SIZE = 50  # [q (12), dq (12), tau (12), imu quat wxyz (4), gyro (3), accel (3), foot force (4)]
-LOW_STATE = {
-    "q": slice(0, 12), "dq": slice(12, 24), "tau": slice(24, 36), "quat": slice(36, 40),
-    "gyro": slice(40, 43), "accel": slice(43, 46), "foot_force": slice(46, 50),
-}
 _TAU, _ACC, _FOOT = slice(37, 49), slice(49, 52), slice(52, 56)
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
@@ -43,13 +38,16 @@ def _rotate_to_body(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 class MujocoGo1Plant(LeafSystem):
     """Go1 in MuJoCo. Inputs: `action` (12) or `low_cmd` (60), `applied_wrench` (6, world, Drake order
-    [torque; force] at the trunk CoM), all optional. Outputs: `state` (37), `low_state` (50)."""
+    [torque; force] at the trunk CoM), all optional. Outputs: `state` (37), `low_state` (50).
+    `model`: a model to simulate instead of load_model(cfg) (e.g. from systems.disturbances.apply_plant_params); its
+    actuator gain relative to cfg.kp scales each motor's torque (the motor strength)."""
 
-    def __init__(self, cfg: Go1Config = GO1, initial_state: np.ndarray | None = None):
+    def __init__(self, cfg: Go1Config = GO1, initial_state: np.ndarray | None = None, model: mujoco.MjModel | None = None):
         super().__init__()
         self.cfg = cfg
-        self._m = load_model(cfg)
-        self._m.actuator_gainprm[:, 0] = 1.0  # ctrl carries kp q* + kd dq* + tau_ff
+        self._m = load_model(cfg) if model is None else model
+        self._strength = self._m.actuator_gainprm[:, 0] / cfg.kp
+        self._m.actuator_gainprm[:, 0] = 1.0  # ctrl carries strength (kp q* + kd dq* + tau_ff)
         self._m.actuator_ctrllimited[:] = 0
         self._d = mujoco.MjData(self._m)
         self._trunk = body_id(self._m, "trunk")
@@ -91,9 +89,9 @@ class MujocoGo1Plant(LeafSystem):
         d.time = context.get_time()
         d.qpos[:] = x[: S.NQ]
         d.qvel[:] = x[S.NQ :]
-        m.actuator_biasprm[:, 1] = -kp
-        m.actuator_biasprm[:, 2] = -kd
-        d.ctrl[:] = kp * q_t + kd * dq_t + tau
+        m.actuator_biasprm[:, 1] = -kp * self._strength
+        m.actuator_biasprm[:, 2] = -kd * self._strength
+        d.ctrl[:] = self._strength * (kp * q_t + kd * dq_t + tau)
         d.xfrc_applied[:] = 0.0
         if self._wrench.HasValue(context):
             w = np.asarray(self._wrench.Eval(context))

@@ -3,15 +3,15 @@
 Timing (control ticks k = 0, 1, ... at t_k = k control_dt). The system has one periodic unrestricted
 update per tick. Drake applies unrestricted updates before discrete ones at the same time, so at
 tick k the update reads `state_estimated` = x_k (the plant has not stepped yet), and the action it
-writes is the one the plant applies over [t_k, t_k+1). On ticks k that are multiples of
-`actions_per_plan` it calls planner.plan(x_k, c_k); the plan takes effect at tick k + latency_ticks,
-and plan index i is always the action for tick k + i, so it executes indices
-[latency_ticks, latency_ticks + actions_per_plan). latency_ticks = 0 is the ideal synchronous planner.
+writes is the one the plant applies over [t_k, t_k+1). The receding-horizon timing (which ticks plan,
+latency_ticks, fallback to the last good plan, the hold action 0) is control.receding_horizon's, the
+core the batched Monte Carlo backend runs too; on planning ticks this system calls planner.plan(x_k, c_k).
+latency_ticks = 0 is the ideal synchronous planner.
 
 A plan with a NaN/inf (states or actions), or one whose wall-clock time exceeds max_latency_ms, is
-discarded, counted and logged; the last good plan keeps running (up to its horizon), then the hold
-action 0 (the nominal pose). Counters live in discrete state (output `status`); wall-clock latencies
-and the event log are measurements kept on the instance (`latencies_ms`, `events`).
+discarded, counted and logged. The core's state and the counters live in discrete state (output
+`status`); wall-clock latencies and the event log are measurements kept on the instance
+(`latencies_ms`, `events`).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from dynaflow_drake.control.receding_horizon import RecedingHorizon
 from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot import state as S
@@ -31,8 +32,8 @@ from dynaflow_drake.systems.command_source import COMMAND_SIZE
 log = logging.getLogger(__name__)
 
 STATUS = ("plans", "rejected_nonfinite", "rejected_late", "hold_ticks")
-# Discrete group "meta": the tick counter, the active and pending plans' bookkeeping, the counters.
-_META = ("tick", "has_active", "active_start", "has_pending", "pending_start", "pending_effective") + STATUS
+# Discrete group "meta": the tick counter and the planner's counters (hold_ticks is the core's).
+_META = ("tick", "plans", "rejected_nonfinite", "rejected_late")
 _M = {name: i for i, name in enumerate(_META)}
 
 
@@ -53,9 +54,8 @@ class DynaFlowPlanner(LeafSystem):
         self.planner = planner
         self.cfg = cfg
         self.horizon = int(planner.horizon)
-        if not (0 <= latency_ticks <= actions_per_plan and 1 <= actions_per_plan <= self.horizon - latency_ticks):
-            raise UserInputError(f"planner: expected 0 <= latency_ticks <= actions_per_plan <= horizon ({self.horizon}) - latency_ticks, "
-                                 f"got actions_per_plan={actions_per_plan}, latency_ticks={latency_ticks}")
+        # A workspace: every update loads it from the context's discrete state and writes it back.
+        self._core = RecedingHorizon(1, self.horizon, actions_per_plan, latency_ticks)
         self.actions_per_plan = actions_per_plan
         self.latency_ticks = latency_ticks
         self.max_latency_ms = max_latency_ms
@@ -65,8 +65,7 @@ class DynaFlowPlanner(LeafSystem):
         self.warm_up_ms: float | None = None
         if warm_up_state is not None:
             self._warm_up(warm_up_state, warm_up_command)
-        n_plan = self.horizon * S.ACTION_DIM
-        self._plans = self.DeclareDiscreteState(2 * n_plan)  # [active plan actions | pending plan actions]
+        self._plans = self.DeclareDiscreteState(self._core.state_vector())  # no plan yet
         self._meta = self.DeclareDiscreteState(len(_META))
         self._action = self.DeclareDiscreteState(S.ACTION_DIM)
         self._state_in = self.DeclareVectorInputPort("state_estimated", S.STATE_DIM)
@@ -75,7 +74,8 @@ class DynaFlowPlanner(LeafSystem):
         self.DeclareVectorOutputPort("action", S.ACTION_DIM, self._calc_action,
                                      prerequisites_of_calc={self.discrete_state_ticket(self._action)})
         self.DeclareVectorOutputPort("status", len(STATUS), self._calc_status,
-                                     prerequisites_of_calc={self.discrete_state_ticket(self._meta)})
+                                     prerequisites_of_calc={self.discrete_state_ticket(self._meta),
+                                                            self.discrete_state_ticket(self._plans)})
 
     def _warm_up(self, x0: np.ndarray, command: np.ndarray) -> None:
         """One plan at construction so that compilation never happens on a tick; checks the planner's output."""
@@ -96,36 +96,21 @@ class DynaFlowPlanner(LeafSystem):
         return conditioning(np.asarray(x, dtype=float), int(round(command[0])), np.asarray(command[1:], dtype=float))
 
     def _update(self, context, state) -> None:
-        n_plan = self.horizon * S.ACTION_DIM
-        plans = context.get_discrete_state(self._plans).get_value().copy()
+        core = self._core
+        core.set_state_vector(context.get_discrete_state(self._plans).get_value())
         meta = context.get_discrete_state(self._meta).get_value().copy()
         k = int(meta[_M["tick"]])
-        if meta[_M["has_pending"]] and k == int(meta[_M["pending_effective"]]):
-            plans[:n_plan] = plans[n_plan:]
-            meta[_M["has_active"]], meta[_M["active_start"]], meta[_M["has_pending"]] = 1, meta[_M["pending_start"]], 0
-        if k % self.actions_per_plan == 0:
-            actions = self._request_plan(context, meta)
-            if actions is not None:
-                if self.latency_ticks == 0:
-                    plans[:n_plan] = actions.ravel()
-                    meta[_M["has_active"]], meta[_M["active_start"]] = 1, k
-                else:
-                    plans[n_plan:] = actions.ravel()
-                    meta[_M["has_pending"]], meta[_M["pending_start"]] = 1, k
-                    meta[_M["pending_effective"]] = k + self.latency_ticks
-        i = k - int(meta[_M["active_start"]])
-        if meta[_M["has_active"]] and 0 <= i < self.horizon:
-            action = plans[i * S.ACTION_DIM:(i + 1) * S.ACTION_DIM]
-        else:
-            action = np.zeros(S.ACTION_DIM)
-            meta[_M["hold_ticks"]] += 1
+        if core.wants_plan(k):
+            actions, usable = self._request_plan(context, meta)
+            core.submit(k, actions[None], [usable])
+        action = core.action(k)[0]
         meta[_M["tick"]] = k + 1
-        state.get_mutable_discrete_state(self._plans).SetFromVector(plans)
+        state.get_mutable_discrete_state(self._plans).SetFromVector(core.state_vector())
         state.get_mutable_discrete_state(self._meta).SetFromVector(meta)
         state.get_mutable_discrete_state(self._action).SetFromVector(action)
 
-    def _request_plan(self, context, meta: np.ndarray) -> np.ndarray | None:
-        """Call the planner on this tick's inputs; the actions if the plan is usable, else None (counted, logged)."""
+    def _request_plan(self, context, meta: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Call the planner on this tick's inputs: (actions, usable); an unusable plan is counted and logged."""
         x = np.asarray(self._state_in.Eval(context), dtype=float)
         command = np.asarray(self._command_in.Eval(context), dtype=float)
         index = int(meta[_M["plans"]])
@@ -137,16 +122,16 @@ class DynaFlowPlanner(LeafSystem):
         if actions is None:
             raise RuntimeError("planner.plan returned no actions")
         self._check_shapes(states, actions)
-        t = context.get_time()
+        t, actions = context.get_time(), np.asarray(actions, dtype=float)
         if not (np.isfinite(states).all() and np.isfinite(actions).all()):
             meta[_M["rejected_nonfinite"]] += 1
             self._event(t, "rejected_nonfinite", f"plan {index} contains NaN/inf; kept the last good plan")
-            return None
+            return actions, False
         if self.max_latency_ms is not None and latency_ms > self.max_latency_ms:
             meta[_M["rejected_late"]] += 1
             self._event(t, "rejected_late", f"plan {index} took {latency_ms:.1f} ms > max_latency_ms {self.max_latency_ms:g}")
-            return None
-        return np.asarray(actions, dtype=float)
+            return actions, False
+        return actions, True
 
     def _event(self, t: float, kind: str, detail: str) -> None:
         self.events.append((t, kind, detail))
@@ -157,4 +142,5 @@ class DynaFlowPlanner(LeafSystem):
 
     def _calc_status(self, context, output: BasicVector) -> None:
         meta = context.get_discrete_state(self._meta).get_value()
-        output.SetFromVector([meta[_M[name]] for name in STATUS])
+        self._core.set_state_vector(context.get_discrete_state(self._plans).get_value())
+        output.SetFromVector([meta[_M[name]] for name in _META[1:]] + [self._core.hold_ticks[0]])

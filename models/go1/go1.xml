@@ -1,6 +1,6 @@
 <!--
   Unitree Go1, written for dynaflow_drake from the Go1's published parameters
-  (see models/go1/README.md for the source of each number).
+  (models/go1/README.md gives the source of each number).
   Tuned for MJX gradients: the four foot spheres are the only colliding geoms, every other
   geom is visual only; Newton solver with one iteration (reverse-differentiable), few line
   search iterations, warm start off (the 37-d state qpos||qvel is then Markov), explicit
@@ -51,15 +51,15 @@
       <site name="imu" pos="0 0 0"/>
 
       <body name="FR_hip" pos="0.1881 -0.04675 0">
-        <inertial mass="0.68" pos="-0.0049166 -0.00762615 -8.865e-05" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
+        <inertial mass="0.68" pos="-0.0049166 0.00762615 -8.865e-05" quat="0.507341 0.514169 0.495027 0.482891" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
         <joint name="FR_hip_joint" class="abduction"/>
         <geom type="cylinder" size="0.046 0.02" quat="1 1 0 0" material="dark"/>
         <body name="FR_thigh" pos="0 -0.08 0">
-          <inertial mass="1.009" pos="-0.00304722 0.019315 -0.0305004" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
+          <inertial mass="1.009" pos="-0.00304722 0.019315 -0.0305004" quat="0.65243 -0.0272313 0.0775126 0.753383" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
           <joint name="FR_thigh_joint" class="hip"/>
           <geom type="capsule" size="0.018" fromto="0 0 0 0 0 -0.213" material="body"/>
           <body name="FR_calf" pos="0 0 -0.213">
-            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
+            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" quat="0.691246 0.00357467 0.00511118 0.722592" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
             <joint name="FR_calf_joint" class="knee"/>
             <geom type="capsule" size="0.011" fromto="0 0 0 0 0 -0.2" material="dark"/>
             <geom name="FR_foot" class="foot"/>
@@ -69,15 +69,15 @@
       </body>
 
       <body name="FL_hip" pos="0.1881 0.04675 0">
-        <inertial mass="0.68" pos="-0.0049166 0.00762615 -8.865e-05" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
+        <inertial mass="0.68" pos="-0.0049166 -0.00762615 -8.865e-05" quat="0.482891 0.495027 0.514169 0.507341" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
         <joint name="FL_hip_joint" class="abduction"/>
         <geom type="cylinder" size="0.046 0.02" quat="1 1 0 0" material="dark"/>
         <body name="FL_thigh" pos="0 0.08 0">
-          <inertial mass="1.009" pos="-0.00304722 -0.019315 -0.0305004" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
+          <inertial mass="1.009" pos="-0.00304722 -0.019315 -0.0305004" quat="0.753383 0.0775126 -0.0272313 0.65243" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
           <joint name="FL_thigh_joint" class="hip"/>
           <geom type="capsule" size="0.018" fromto="0 0 0 0 0 -0.213" material="body"/>
           <body name="FL_calf" pos="0 0 -0.213">
-            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
+            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" quat="0.691246 0.00357467 0.00511118 0.722592" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
             <joint name="FL_calf_joint" class="knee"/>
             <geom type="capsule" size="0.011" fromto="0 0 0 0 0 -0.2" material="dark"/>
             <geom name="FL_foot" class="foot"/>
@@ -87,15 +87,15 @@
       </body>
 
       <body name="RR_hip" pos="-0.1881 -0.04675 0">
-        <inertial mass="0.68" pos="0.0049166 -0.00762615 -8.865e-05" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
+        <inertial mass="0.68" pos="0.0049166 0.00762615 -8.865e-05" quat="0.495027 0.482891 0.507341 0.514169" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
         <joint name="RR_hip_joint" class="abduction"/>
         <geom type="cylinder" size="0.046 0.02" quat="1 1 0 0" material="dark"/>
         <body name="RR_thigh" pos="0 -0.08 0">
-          <inertial mass="1.009" pos="-0.00304722 0.019315 -0.0305004" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
+          <inertial mass="1.009" pos="-0.00304722 0.019315 -0.0305004" quat="0.65243 -0.0272313 0.0775126 0.753383" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
           <joint name="RR_thigh_joint" class="hip"/>
           <geom type="capsule" size="0.018" fromto="0 0 0 0 0 -0.213" material="body"/>
           <body name="RR_calf" pos="0 0 -0.213">
-            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
+            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" quat="0.691246 0.00357467 0.00511118 0.722592" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
             <joint name="RR_calf_joint" class="knee"/>
             <geom type="capsule" size="0.011" fromto="0 0 0 0 0 -0.2" material="dark"/>
             <geom name="RR_foot" class="foot"/>
@@ -105,15 +105,15 @@
       </body>
 
       <body name="RL_hip" pos="-0.1881 0.04675 0">
-        <inertial mass="0.68" pos="0.0049166 0.00762615 -8.865e-05" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
+        <inertial mass="0.68" pos="0.0049166 -0.00762615 -8.865e-05" quat="0.514169 0.507341 0.482891 0.495027" diaginertia="7.34064e-04 4.68438e-04 3.98719e-04"/>
         <joint name="RL_hip_joint" class="abduction"/>
         <geom type="cylinder" size="0.046 0.02" quat="1 1 0 0" material="dark"/>
         <body name="RL_thigh" pos="0 0.08 0">
-          <inertial mass="1.009" pos="-0.00304722 -0.019315 -0.0305004" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
+          <inertial mass="1.009" pos="-0.00304722 -0.019315 -0.0305004" quat="0.753383 0.0775126 -0.0272313 0.65243" diaginertia="4.78717e-03 4.60903e-03 7.09268e-04"/>
           <joint name="RL_thigh_joint" class="hip"/>
           <geom type="capsule" size="0.018" fromto="0 0 0 0 0 -0.213" material="body"/>
           <body name="RL_calf" pos="0 0 -0.213">
-            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
+            <inertial mass="0.195862" pos="0.00429862 0.000976676 -0.146197" quat="0.691246 0.00357467 0.00511118 0.722592" diaginertia="1.49767e-03 1.48468e-03 3.58427e-05"/>
             <joint name="RL_calf_joint" class="knee"/>
             <geom type="capsule" size="0.011" fromto="0 0 0 0 0 -0.2" material="dark"/>
             <geom name="RL_foot" class="foot"/>

@@ -1,0 +1,51 @@
+"""CLI `dynaflow benchmark closed-loop`: checkpoints side by side under receding-horizon control over a grid."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dynaflow_drake.benchmark.grid import GRIDS, describe
+
+def register(subparsers, bench) -> None:
+    grids = "; ".join(describe(g) for g in GRIDS.values())
+    p = subparsers.add_parser("benchmark", help="closed-loop benchmarks of trained checkpoints")
+    sub = p.add_subparsers(dest="benchmark_command", metavar="WHAT", required=True)
+    c = sub.add_parser("closed-loop", help="survival, speed tracking, drift and gait pattern under receding-horizon control",
+                       description="Run each checkpoint's receding-horizon controller from standing over a grid of cells "
+                                   "and seeds; write results.json, table.md and speed.png into --out. Grids: " + grids + ".")
+    c.add_argument("--checkpoint", action="append", required=True, metavar="NAME=PATH",
+                   help="a checkpoint folder and its label (repeat to compare; a dynaflow or sa model)")
+    c.add_argument("--backend", choices=("batched", "drake"), default="batched",
+                   help="batched: a cell's seeds as one JAX/MJX batch (default); drake: a Drake diagram per trial")
+    c.add_argument("--grid", choices=tuple(GRIDS), default="full", help="which grid (default full; quick runs in a few "
+                   "minutes on a 2-core CPU with the 10.3 M model)")
+    c.add_argument("--out", type=Path, required=True, help="output folder")
+    c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    c.set_defaults(func=_closed_loop)
+    r = sub.add_parser("command-response", help="how far single plans' speed follows the commanded v_x, from dataset states")
+    r.add_argument("--checkpoint", type=Path, required=True)
+    r.add_argument("--dataset", type=Path, required=True, help="states to plan from (trot and bound)")
+    r.add_argument("--states", type=int, default=48, help="states per gait (default 48)")
+    r.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    r.set_defaults(func=_command_response)
+
+
+def _closed_loop(args) -> int:
+    from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark
+    from dynaflow_drake.eval.commands import parse_checkpoints
+
+    checkpoints = load_checkpoints(parse_checkpoints(args.checkpoint))
+    results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress)
+    print((Path(args.out) / "table.md").read_text(), end="")
+    print(f"{len(results['trials'])} trials in {results['wall_s']:.1f} s; wrote {args.out}/results.json, table.md, speed.png")
+    return 0
+
+
+def _command_response(args) -> int:
+    import json
+
+    from dynaflow_drake.benchmark.command_response import command_response, format_response
+
+    r = command_response(args.checkpoint, args.dataset, n_states=args.states)
+    print(json.dumps(r) if args.json else format_response(r))
+    return 0

@@ -1,0 +1,125 @@
+"""The benchmark grids (quick, full) and the scenario of each cell, from standing (the keyframe).
+
+Cells: tracking (gait x commanded v_x, and v_y / omega_z cells at v_x 1.0 trot), a trot -> bound -> trot
+switch at 1.5 m/s, the push of scenarios/push_trial.yaml per gait, and the 450-action open-loop chain
+corridor of scenarios/open_loop_chain.yaml per gait. Every receding-horizon cell runs the same controller
+(CONTROLLER), the push and corridor cells keep their scenario file's duration, push and failure criterion.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from dynaflow_drake.robot.config import REPO_ROOT
+
+CONTROLLER = {"actions_per_plan": 5, "latency_ticks": 0, "flow_steps": 1}  # 10 Hz replanning, as the shipped scenarios
+RAMP_S = 1.0  # the command ramps from standing over this long
+SCENARIOS = REPO_ROOT / "scenarios"
+
+
+@dataclasses.dataclass(frozen=True)
+class Grid:
+    """Cells and seeds of one grid (seeds 0 .. seeds-1 are the trials' random_seed: planner noise keys)."""
+
+    name: str
+    seeds: int
+    duration: float  # s, of tracking and switch cells
+    gaits: tuple[str, ...]
+    speeds: tuple[float, ...]  # commanded v_x per gait
+    turns: tuple[tuple[float, float, float], ...]  # extra trot cells (v_x, v_y, omega_z)
+    switch_times: tuple[float, float] | None  # trot -> bound, bound -> trot (s), at 1.5 m/s; None: no switch cell
+    push_gaits: tuple[str, ...]
+    corridor_gaits: tuple[str, ...]
+    settle_s: float = 2.0  # metrics count the ticks from here on
+
+
+GRIDS = {
+    "quick": Grid("quick", seeds=3, duration=6.0, gaits=("trot", "bound"), speeds=(0.5, 1.5), turns=(),
+                  switch_times=(2.0, 4.0), push_gaits=("trot",), corridor_gaits=("trot",)),
+    "full": Grid("full", seeds=10, duration=10.0, gaits=("trot", "bound"), speeds=(0.5, 1.0, 1.5, 2.0),
+                 turns=((1.0, 0.3, 0.0), (1.0, -0.3, 0.0), (1.0, 0.0, 0.5), (1.0, 0.0, -0.5)),
+                 switch_times=(4.0, 7.0), push_gaits=("trot", "bound"), corridor_gaits=("trot", "bound")),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """One cell: kind tracking | switch | push | corridor, its (first) gait and commanded velocity."""
+
+    name: str
+    kind: str
+    gait: str
+    velocity: tuple[float, float, float]
+
+
+def cells(grid: Grid) -> list[Cell]:
+    """The grid's cells in table order."""
+    out = [Cell(f"{g} vx={v:g}", "tracking", g, (v, 0.0, 0.0)) for g in grid.gaits for v in grid.speeds]
+    out += [Cell(f"trot vx={v[0]:g} {_turn(v)}", "tracking", "trot", v) for v in grid.turns]
+    if grid.switch_times is not None:
+        out.append(Cell("switch trot>bound>trot vx=1.5", "switch", "trot", (1.5, 0.0, 0.0)))
+    out += [Cell(f"push {g}", "push", g, (1.0, 0.0, 0.0)) for g in grid.push_gaits]
+    out += [Cell(f"corridor {g}", "corridor", g, (0.5, 0.0, 0.0)) for g in grid.corridor_gaits]
+    return out
+
+
+def _turn(v) -> str:
+    return f"vy={v[1]:+g}" if v[1] else f"wz={v[2]:+g}"
+
+
+def describe(grid: Grid) -> str:
+    """What the grid contains, in one sentence (CLI help and docs)."""
+    parts = [f"{' and '.join(grid.gaits)} at v_x {', '.join(f'{v:g}' for v in grid.speeds)} m/s"]
+    if grid.turns:
+        parts.append("trot at " + " / ".join(f"vx={v[0]:g} {_turn(v)}" for v in grid.turns))
+    if grid.switch_times is not None:
+        parts.append(f"the trot→bound→trot switch at 1.5 m/s (at {grid.switch_times[0]:g} s and {grid.switch_times[1]:g} s)")
+    if grid.push_gaits:
+        parts.append(f"the push_trial.yaml push ({', '.join(grid.push_gaits)})")
+    if grid.corridor_gaits:
+        parts.append(f"the open_loop_chain.yaml corridor ({', '.join(grid.corridor_gaits)})")
+    return (f"{grid.name}: " + ", ".join(parts) + f"; {grid.seeds} seeds, {grid.duration:g} s tracking and switch cells, "
+            f"metrics after {grid.settle_s:g} s")
+
+
+def _tracking_scenario(cell: Cell, grid: Grid):
+    from dynaflow_drake.composition import scenario as sc
+
+    commands = [sc.CommandSegment(0.0, cell.gait, list(cell.velocity), RAMP_S)]
+    if cell.kind == "switch":
+        t1, t2 = grid.switch_times
+        commands += [sc.CommandSegment(t1, "bound", list(cell.velocity)), sc.CommandSegment(t2, "trot", list(cell.velocity))]
+    return sc.Scenario(description=f"closed-loop benchmark: {cell.name}", duration=grid.duration, commands=commands)
+
+
+def _file_scenario(cell: Cell, name: str):
+    from dynaflow_drake.composition import scenario as sc
+
+    s = sc.load_scenario(SCENARIOS / name)
+    s.commands = [dataclasses.replace(c, gait=cell.gait) for c in s.commands]
+    s.description = f"closed-loop benchmark: {cell.name} ({name})"
+    return s
+
+
+def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str) -> list:
+    """The cell's validated trial scenarios (one per seed) driven by the checkpoint; no replay, no plots."""
+    from dynaflow_drake.composition import scenario as sc
+    from dynaflow_drake.montecarlo.batched import trial_scenario
+
+    if cell.kind in ("tracking", "switch"):
+        base = _tracking_scenario(cell, grid)
+    else:
+        base = _file_scenario(cell, "push_trial.yaml" if cell.kind == "push" else "open_loop_chain.yaml")
+    base.visualization.replay_html, base.plots = False, False
+    if cell.kind == "corridor":  # open loop: the chain's own planner settings, the benchmark's checkpoint
+        base.controller.planner = dataclasses.replace(base.controller.planner, checkpoint=checkpoint,
+                                                      flow_steps=CONTROLLER["flow_steps"])
+        out = [dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)]
+        for s in out:
+            sc.validate(s, cfg=sc.robot_config(s))
+        return out
+    base.controller = sc.DynaFlow(latency_ticks=CONTROLLER["latency_ticks"])
+    from dynaflow_drake.montecarlo.spec import Config  # pydrake (the scenario schema): not at CLI build time
+
+    config = Config(method, checkpoint, CONTROLLER["actions_per_plan"], CONTROLLER["flow_steps"])
+    return [trial_scenario(base, config, None, seed) for seed in range(grid.seeds)]

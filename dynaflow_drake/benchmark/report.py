@@ -1,0 +1,67 @@
+"""The closed-loop benchmark's table (markdown) and figure (commanded vs achieved v_x per gait)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dynaflow_drake.io import png_bytes
+
+
+def _f(v, fmt: str) -> str:
+    return "–" if v is None else format(v, fmt)
+
+
+def table_markdown(results: dict) -> str:
+    """One row per (cell, checkpoint): survival, speed errors (mean / RMS), |drift|, contact score."""
+    p = results["protocol"]
+    lines = [f"# Closed-loop benchmark: grid {p['grid']}, {len(p['seeds'])} seeds, backend {p['backend']}", "",
+             f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
+             "and before a fall (mean / RMS; m/s, rad/s); measured: those ticks' total time over the seeds; fell at: "
+             "mean fall time of the seeds that fell. Drift: mean |cross-track error| (m) against the commanded "
+             "path. Contact: contact-pattern score (1 = the commanded gait's pairs exactly).", "",
+             "Checkpoints: " + "; ".join(f"{c['name']} = {c['path']} ({c['method']}, step {c['step']}, "
+                                         f"sha256 {c['sha256'][:12]})" for c in p["checkpoints"]), "",
+             "| cell | checkpoint | survived | fell at (s) | measured (s) | v_x error | v_y error | ω_z error | drift (m) "
+             "| contact | corridor |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results["cells"]:
+        errs = [f"{_f(r[f'{a}_mean_error'], '+.3f')} / {_f(r[f'{a}_rms_error'], '.3f')}" for a in ("vx", "vy", "wz")]
+        corridor = f"{r['corridor_passed']}/{r['trials']} passed" if "corridor_passed" in r else ""
+        measured = r["counted_ticks"] * p["control_dt"]
+        lines.append(f"| {r['cell']} | {r['checkpoint']} | {r['survived']}/{r['trials']} | {_f(r['mean_fall_time'], '.2f')} "
+                     f"| {measured:.2f} | " + " | ".join(errs) +
+                     f" | {_f(r['drift_abs'], '.3f')} | {_f(r['contact_score'], '.2f')} | {corridor} |")
+    lines += ["", f"Wall time {results['wall_s']:.0f} s on {p['machine']['cpu']} ({p['machine']['jax_backend']})."]
+    return "\n".join(lines) + "\n"
+
+
+def speed_figure_png(results: dict) -> bytes:
+    """Per gait: commanded v_x (x) vs achieved mean v_x (y) of the straight tracking cells, one line per
+    checkpoint (error bars: spread of the seeds' means, ±1 std; "k/n up" where some seeds fell), and the ideal diagonal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in results["cells"] if r["kind"] == "tracking" and not any(r["command"][1:])]
+    gaits = list(dict.fromkeys(r["gait"] for r in rows))
+    fig, axes = plt.subplots(1, max(len(gaits), 1), figsize=(4.2 * max(len(gaits), 1), 4.0), squeeze=False)
+    for ax, gait in zip(axes[0], gaits):
+        top = max(r["command"][0] for r in rows if r["gait"] == gait)
+        ax.plot([0, top], [0, top], "k--", lw=0.8, label="ideal")
+        for name in dict.fromkeys(r["checkpoint"] for r in rows):
+            pts = [r for r in rows if r["gait"] == gait and r["checkpoint"] == name and r["vx_achieved"] is not None]
+            spread = [np.std([t["vx_achieved"] for t in results["trials"] if t["checkpoint"] == name
+                              and t["cell"] == r["cell"] and t["vx_achieved"] is not None]) for r in pts]
+            line = ax.errorbar([r["command"][0] for r in pts], [r["vx_achieved"] for r in pts], yerr=spread, marker="o",
+                               capsize=3, label=name)
+            for r in pts:
+                if r["survived"] < r["trials"]:  # measured only until the falls
+                    ax.annotate(f"{r['survived']}/{r['trials']} up", (r["command"][0], r["vx_achieved"]), fontsize=7,
+                                xytext=(4, -10), textcoords="offset points", color=line.lines[0].get_color())
+        ax.set_title(gait)
+        ax.set_xlabel("commanded v_x (m/s)")
+        ax.set_ylabel("achieved v_x (m/s), after the settle")
+        ax.legend(fontsize=8, loc="upper left")
+    fig.suptitle(f"Closed loop, grid {results['protocol']['grid']}, {len(results['protocol']['seeds'])} seeds", fontsize=9)
+    fig.tight_layout()
+    return png_bytes(fig)

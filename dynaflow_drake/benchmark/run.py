@@ -1,0 +1,137 @@
+"""Run every checkpoint over every cell of a grid and write results.json, table.md and speed.png.
+
+Backend `batched` (default): a receding-horizon cell's seeds step as one JAX/MJX batch (montecarlo.batched);
+`drake`: each trial is a Drake diagram (composition.station.build_diagram, composition.runner). The corridor cell is open
+loop (a chain of plans built before the run, no receding horizon), so both backends run it as a diagram.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import hashlib
+import time
+from pathlib import Path
+
+import numpy as np
+
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.benchmark import grid as G
+from dynaflow_drake.benchmark import report
+from dynaflow_drake.benchmark.metrics import pool, trial_metrics
+from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.montecarlo.spec import METHODS
+
+BACKENDS = ("batched", "drake")
+
+
+@dataclasses.dataclass(frozen=True)
+class Checkpoint:
+    """A named checkpoint folder and what identifies it (step, sha256 of its checkpoint.json)."""
+
+    name: str
+    path: str
+    method: str
+    step: int
+    sha256: str
+    param_count: int | None
+
+
+def load_checkpoints(named: dict[str, Path]) -> list[Checkpoint]:
+    """Checkpoint facts; refuse a missing folder or one whose method plans no actions (vanilla)."""
+    from dynaflow_drake.flow.checkpoint import MANIFEST, read_manifest
+
+    out = []
+    for name, path in named.items():
+        path = sc.resolve_path(str(path), f"--checkpoint {name}", "checkpoint folder")
+        meta = read_manifest(path)
+        method = meta["train_config"].get("method")
+        if method not in METHODS:
+            raise UserInputError(f"--checkpoint {name}: {path} is a {method!r} model, which plans states but no actions; "
+                                 f"closed-loop control needs one of {list(METHODS)} (no tracking controller exists yet)")
+        sha = hashlib.sha256((path / MANIFEST).read_bytes()).hexdigest()
+        out.append(Checkpoint(name, str(path), method, int(meta["step"]), sha, meta.get("param_count")))
+    return out
+
+
+def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out: Path, progress: bool = True) -> dict:
+    """Run the grid for every checkpoint; write out/results.json, table.md, speed.png; return results.json's dict."""
+    from tqdm import tqdm
+
+    from dynaflow_drake.machine import machine_info
+    from dynaflow_drake.physics.model import model_hash
+
+    if backend not in BACKENDS:
+        raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
+    t0 = time.perf_counter()
+    cfg = sc.robot_config(sc.Scenario())  # every cell runs the default !MujocoGo1 robot
+    cells, records, planners = G.cells(grid), [], {}
+    bar = tqdm(total=len(checkpoints) * len(cells), desc="cells", unit="cell", disable=not progress)
+    for ck in checkpoints:
+        for cell in cells:
+            bar.set_postfix_str(f"{ck.name}: {cell.name}")
+            trials = G.trial_scenarios(cell, grid, ck.path, ck.method)
+            batched = backend == "batched" and cell.kind != "corridor"
+            outcomes = _run_batched(trials, progress) if batched else [_run_drake(t, planners) for t in trials]
+            for trial, (X, extra) in zip(trials, outcomes):
+                records.append({"checkpoint": ck.name, "cell": cell.name, "seed": trial.random_seed, **extra,
+                                **trial_metrics(X, _tick_commands(trial, len(X), cfg.control_dt), cfg, trial.failure,
+                                                grid.settle_s)})
+            bar.update(1)
+    bar.close()
+    rows = [{"checkpoint": ck.name, "cell": c.name, "kind": c.kind, "gait": c.gait, "command": list(c.velocity),
+             **pool([r for r in records if r["checkpoint"] == ck.name and r["cell"] == c.name])}
+            for c in cells for ck in checkpoints]
+    results = {
+        "protocol": {
+            "grid": grid.name, "grid_definition": dataclasses.asdict(grid), "cells": [dataclasses.asdict(c) for c in cells],
+            "seeds": list(range(grid.seeds)), "backend": backend, "controller": G.CONTROLLER,
+            "control_dt": cfg.control_dt, "ramp_s": G.RAMP_S,
+            "settle_s": grid.settle_s, "start": "the robot model's keyframe (standing)", "robot_model_hash": model_hash(cfg),
+            "checkpoints": [dataclasses.asdict(ck) for ck in checkpoints], "machine": machine_info(),
+            "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        },
+        "wall_s": time.perf_counter() - t0,
+        "cells": rows,
+        "trials": records,
+    }
+    out = Path(out)
+    write_bytes_atomic(out / "table.md", report.table_markdown(results).encode())
+    write_bytes_atomic(out / "speed.png", report.speed_figure_png(results))
+    write_json_atomic(out / "results.json", results)
+    return results
+
+
+def _tick_commands(trial: sc.Scenario, n: int, dt: float) -> np.ndarray:
+    """(n, 4) the command [gait, v_x, v_y, omega_z] at control ticks 0 .. n-1."""
+    from dynaflow_drake.composition.station import command_segments
+    from dynaflow_drake.systems.command_source import command_at
+
+    segments = command_segments(trial)
+    return np.array([command_at(segments, k * dt) for k in range(n)])
+
+
+def _run_batched(trials: list[sc.Scenario], progress: bool) -> list[tuple[np.ndarray, dict]]:
+    from dynaflow_drake.montecarlo.batched import rollout_trials
+
+    r = rollout_trials(trials, trials[0].description, progress)
+    return [(r.states[b], {"survived": bool(r.survived[b]), "fall_time": r.fall_time[b]}) for b in range(len(trials))]
+
+
+def _run_drake(trial: sc.Scenario, planners: dict) -> tuple[np.ndarray, dict]:
+    """One trial as a Drake diagram; `planners` keeps each checkpoint's planner once loaded."""
+    from dynaflow_drake.composition.station import build_diagram, load_scenario_planner
+    from dynaflow_drake.composition.runner import simulate, summarize
+
+    config = trial.controller.planner
+    key = (config.checkpoint, config.flow_steps)
+    if key not in planners:
+        planners[key] = load_scenario_planner(config)[0]
+    built = build_diagram(trial, planner=planners[key], progress=False)
+    result = simulate(built, progress=False)
+    s = summarize(built, result)
+    extra = {"survived": s["survived"], "fall_time": s["fall_time"]}
+    if "corridor" in s:
+        extra.update(corridor_passed=s["corridor"]["passed"], corridor_max_lateral=s["corridor"]["max_lateral"])
+    return result.states()[1], extra

@@ -1,0 +1,112 @@
+"""Closed-loop sim2sim runs: the same controller, commands and seed on the MuJoCo and the Drake station.
+
+Controllers: the DynaFlow receding-horizon planner (station.build_diagram) and an Expert policy
+(systems.expert_policy.ExpertPolicy, wired here the same way). Metrics per run come from runner.summarize
+plus the contact pattern (foot force > 0 in low_state) and base height / pitch statistics after a transient,
+and two costs: `plant_realtime_factor` (simulated s per wall s, the controller's wall time taken out) and
+`cpu_realtime_factor` (simulated s per CPU s of the simulating thread: the plant, the Python systems and the
+controller's dispatch, but not XLA's worker threads; robust to other load on the machine).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.data.conditioning import GAITS
+from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.expert.evaluate import GAIT_PAIRS, contact_pattern_score
+from dynaflow_drake.robot import state as S
+from dynaflow_drake.composition.station import BuiltDiagram, build_diagram, command_segments, initial_state, make_station
+from dynaflow_drake.composition import runner
+from dynaflow_drake.systems.command_source import COMMAND_SIZE, CommandSchedule
+from dynaflow_drake.systems.expert_policy import ExpertPolicy
+from dynaflow_drake.systems.logger import TickLogger
+from dynaflow_drake.robot.low_level import LOW_STATE, LOW_STATE_SIZE
+
+PLANTS = ("mujoco", "drake")
+TRANSIENT_S = 1.0  # s: statistics of height, pitch and contacts skip this start (the command ramp)
+
+
+def plant_scenarios(base: sc.Scenario, drake_robot: sc.DrakeGo1) -> dict[str, sc.Scenario]:
+    """The base scenario on each plant: its !MujocoGo1 robot, and `drake_robot` with the same model, start and
+    observation; no replay, no plots, no early stop (every run lasts the whole duration)."""
+    if not isinstance(base.robot, sc.MujocoGo1):
+        raise UserInputError(f"robot: expected !MujocoGo1 in the base scenario (the reference plant), got !{type(base.robot).__name__}")
+    common = {f.name: getattr(base.robot, f.name) for f in dataclasses.fields(sc.MujocoGo1)}
+    quiet = dict(visualization=dataclasses.replace(base.visualization, replay_html=False), plots=False, stop_on_failure=False)
+    return {"mujoco": dataclasses.replace(base, **quiet),
+            "drake": dataclasses.replace(base, robot=dataclasses.replace(drake_robot, **common), **quiet)}
+
+
+def build_expert_diagram(scenario: sc.Scenario, expert) -> tuple[BuiltDiagram, ExpertPolicy]:
+    """Station + command schedule + ExpertPolicy + logger, wired like station.build_diagram wires a planner."""
+    t0 = time.perf_counter()
+    cfg = sc.robot_config(scenario)
+    x0 = initial_state(scenario.robot, cfg)
+    b = DiagramBuilder()
+    station = b.AddNamedSystem("station", make_station(scenario.robot, cfg, scenario.random_seed, x0))
+    commands = b.AddNamedSystem("commands", CommandSchedule(command_segments(scenario)))
+    policy = b.AddNamedSystem("expert", ExpertPolicy(expert, cfg, scenario.random_seed))
+    b.Connect(station.GetOutputPort("state_estimated"), policy.GetInputPort("state_estimated"))
+    b.Connect(commands.get_output_port(), policy.GetInputPort("command"))
+    b.Connect(policy.GetOutputPort("action"), station.GetInputPort("action"))
+    sources = {"state_estimated": (station.GetOutputPort("state_estimated"), S.STATE_DIM),
+               "true_state": (station.GetOutputPort("true_state"), S.STATE_DIM),
+               "low_state": (station.GetOutputPort("low_state"), LOW_STATE_SIZE),
+               "action": (policy.GetOutputPort("action"), S.ACTION_DIM),
+               "command": (commands.get_output_port(), COMMAND_SIZE)}
+    logger = b.AddNamedSystem("logger", TickLogger({k: n for k, (_, n) in sources.items()}, cfg.control_dt))
+    for name, (port, _) in sources.items():
+        b.Connect(port, logger.GetInputPort(name))
+    diagram = b.Build()
+    diagram.set_name("dynaflow_expert")
+    return BuiltDiagram(scenario=scenario, cfg=cfg, diagram=diagram, station=station, logger=logger, x0=x0,
+                        build_s=time.perf_counter() - t0), policy
+
+
+def run_once(scenario: sc.Scenario, controller: str, planner=None, expert=None) -> dict:
+    """One closed-loop run; the metrics dict (summary fields, contact and posture statistics) and its time series."""
+    if controller == "expert":
+        built, policy = build_expert_diagram(scenario, expert)
+        controller_ms = policy.latencies_ms
+    else:
+        built = build_diagram(scenario, planner=planner, progress=False)
+        controller_ms = built.planner_system.latencies_ms
+    cpu0 = time.thread_time()
+    result = runner.simulate(built, progress=False)
+    cpu_s = time.thread_time() - cpu0
+    summary = runner.summarize(built, result)
+    summary["controller"] = controller
+    times, X = result.states()
+    control_s = 1e-3 * float(np.sum(controller_ms))
+    summary["plant_realtime_factor"] = result.sim_time / max(result.wall_s - control_s, 1e-9)
+    summary["cpu_realtime_factor"] = result.sim_time / max(cpu_s, 1e-9)
+    summary.update(_posture_contacts(built, result, times, X))
+    return {"summary": summary, "time": times, "states": X}
+
+
+def _posture_contacts(built, result, times: np.ndarray, X: np.ndarray) -> dict:
+    """Height / pitch statistics and the contact pattern over the ticks after TRANSIENT_S (half the run if shorter)."""
+    start = min(TRANSIENT_S, 0.5 * result.sim_time)
+    late = times >= start
+    pitch = np.degrees(S.pitch(X))
+    tick_late = result.logs["time"] >= start
+    contact = result.logs["low_state"][:, LOW_STATE["foot_force"]] > 0
+    gait = GAITS[int(round(result.logs["command"][-1, 0]))]
+    c = contact[tick_late]
+    touchdowns = (c[1:] & ~c[:-1]).sum(axis=0)
+    span = max(float(tick_late.sum()) * built.cfg.control_dt, 1e-9)
+    return {
+        "base_height_mean": float(X[late, 2].mean()), "base_height_std": float(X[late, 2].std()),
+        "pitch_mean_deg": float(pitch[late].mean()), "pitch_std_deg": float(pitch[late].std()),
+        "duty_factor": [float(v) for v in c.mean(axis=0)],
+        "touchdowns_per_s": float(touchdowns.mean() / span),
+        "feet_in_contact_mean": float(c.sum(axis=1).mean()),
+        "contact_pattern_score": contact_pattern_score(c, gait) if gait in GAIT_PAIRS else None,
+        "gait": gait,
+    }

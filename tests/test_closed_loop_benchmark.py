@@ -1,0 +1,128 @@
+"""`dynaflow benchmark closed-loop`: metrics on hand cases, grid wiring, bad input, and a tiny run on both backends."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.benchmark import grid as G
+from dynaflow_drake.benchmark import metrics as M
+from dynaflow_drake.cli import main
+from dynaflow_drake.data.conditioning import GAITS
+from dynaflow_drake.robot.config import GO1, REPO_ROOT
+
+SMALL = REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1"
+DT = GO1.control_dt
+
+
+def straight_line(home, ticks=150, yaw=0.5, v_body=(0.8, 0.1), wz=0.0):
+    """States at constant heading `yaw` moving at body-frame velocity v_body (world positions integrated exactly)."""
+    X = np.tile(home, (ticks, 1))
+    X[:, 3:7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    v_world = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]) @ np.asarray(v_body)
+    X[:, 0:2] = np.arange(ticks)[:, None] * DT * v_world
+    X[:, 19:21], X[:, 24] = v_world, wz
+    return X
+
+
+def commands(ticks, vx=1.0, vy=0.0, wz=0.0, gait="trot"):
+    return np.tile([GAITS.index(gait), vx, vy, wz], (ticks, 1))
+
+
+def test_speed_errors_and_drift_on_a_known_trajectory(home):
+    X, cmd = straight_line(home), commands(150)
+    X[120:, 2] = 0.1  # falls at tick 120: the counted ticks are 100 .. 119 (settle 2 s)
+    mask = M.counted_ticks(X, GO1, "tracking", 2.0)
+    assert np.flatnonzero(mask).tolist() == list(range(100, 120))
+    e = M.speed_errors(X, cmd, mask)
+    assert e["vx_mean_error"] == pytest.approx(-0.2) and e["vx_rms_error"] == pytest.approx(0.2)
+    assert e["vy_mean_error"] == pytest.approx(0.1) and e["vy_rms_error"] == pytest.approx(0.1)
+    assert e["wz_rms_error"] == pytest.approx(0.0, abs=1e-12) and e["vx_achieved"] == pytest.approx(0.8)
+    # cross-track: 0.1 m/s to the left of the commanded heading for 19 ticks (tick 100 to 119)
+    assert M.cross_track_drift(X, cmd, mask, DT) == pytest.approx(0.1 * 19 * DT)
+    assert M.cross_track_drift(X, commands(150, vy=0.1), mask, DT) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_yaw_rate_error_and_turning_reference(home):
+    X = straight_line(home, wz=0.5)
+    e = M.speed_errors(X, commands(150, wz=0.3), M.counted_ticks(X, GO1, "tracking", 2.0))
+    assert e["wz_mean_error"] == pytest.approx(0.2) and e["wz_rms_error"] == pytest.approx(0.2)
+    # A robot that keeps its heading while the command turns drifts to the right of the commanded arc.
+    assert M.cross_track_drift(X, commands(150, vx=0.8, vy=0.1, wz=0.3), np.arange(150) >= 100, DT) < -0.05
+
+
+def test_contact_score_follows_the_commanded_gait():
+    t = np.arange(100)
+    phase = (t // 5) % 2 == 0  # alternate every 5 ticks
+    trot = np.stack([phase, ~phase, ~phase, phase], axis=1)  # FR+RL, FL+RR
+    bound = np.stack([phase, phase, ~phase, ~phase], axis=1)  # FR+FL, RR+RL
+    heights = np.where(np.concatenate([trot[:50], bound[50:]]), 0.0, 0.05)
+    cmd = np.concatenate([commands(50), commands(50, gait="bound")])
+    every = np.ones(100, bool)
+    assert M.contact_score(heights, cmd, every) == 1.0
+    assert M.contact_score(heights, commands(100), every) == pytest.approx(0.5)  # the bound half fails the trot test
+    assert M.contact_score(heights, cmd, t < 10) == 1.0
+
+
+def test_pool_weights_by_counted_ticks():
+    def trial(n, rms, survived=True):
+        return {"survived": survived, "fall_time": None, "counted_ticks": n, "vx_rms_error": rms, "vy_rms_error": 0.0, "wz_rms_error": 0.0,
+                "vx_mean_error": -rms, "vy_mean_error": 0.0, "wz_mean_error": 0.0, "vx_achieved": 1.0 - rms,
+                "contact_score": 1.0, "drift": -rms}
+
+    empty = {k: None for k in trial(1, 0.0)} | {"survived": False, "fall_time": 1.5, "counted_ticks": 0}
+    p = M.pool([trial(10, 0.1), trial(30, 0.3), empty])
+    assert (p["survived"], p["trials"], p["counted_ticks"], p["mean_fall_time"]) == (2, 3, 40, 1.5)
+    assert p["vx_rms_error"] == pytest.approx(math.sqrt((10 * 0.01 + 30 * 0.09) / 40))
+    assert p["vx_mean_error"] == pytest.approx(-(10 * 0.1 + 30 * 0.3) / 40)
+    assert p["drift_abs"] == pytest.approx(0.2)
+
+
+def test_grids_have_the_documented_cells_and_valid_trials():
+    names = [c.name for c in G.cells(G.GRIDS["full"])]
+    assert len(names) == 17 and "trot vx=1 wz=-0.5" in names and "corridor bound" in names
+    quick = G.cells(G.GRIDS["quick"])
+    assert [c.kind for c in quick] == ["tracking"] * 4 + ["switch", "push", "corridor"]
+    grid, ck = G.GRIDS["quick"], str(SMALL)
+    switch, push, corridor = (G.trial_scenarios(c, grid, ck, "dynaflow") for c in quick[4:])
+    assert [s.random_seed for s in switch] == [0, 1, 2]
+    assert [(c.start_time, c.gait) for c in switch[0].commands] == [(0.0, "trot"), (2.0, "bound"), (4.0, "trot")]
+    assert push[0].failure == "push" and push[0].disturbances[0].magnitude == 40.0 and push[0].duration == 4.0
+    assert push[0].controller.planner.checkpoint == ck and push[0].controller.actions_per_plan == 5
+    assert isinstance(corridor[0].controller, sc.OpenLoopChain) and corridor[0].controller.num_actions == 450
+    assert corridor[0].controller.planner.checkpoint == ck and corridor[0].corridor.width == 1.0
+
+
+@pytest.mark.parametrize("arg,expected", [
+    ("DynaFlow", "expected NAME=PATH"),
+    ("DynaFlow=models/checkpoints/no_such_model", "--checkpoint DynaFlow: checkpoint folder not found"),
+    ("V=models/checkpoints/vanilla_go1", "'vanilla' model, which plans states but no actions"),
+])
+def test_bad_checkpoint_exits_2_with_one_line(arg, expected, tmp_path, capsys):
+    assert main(["benchmark", "closed-loop", "--checkpoint", arg, "--grid", "quick", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_tiny_grid_writes_results_and_backends_agree(tmp_path):
+    from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark
+
+    grid = G.Grid("tiny", seeds=2, duration=1.2, gaits=("trot",), speeds=(0.5,), turns=((0.5, 0.0, 0.3),),
+                  switch_times=None, push_gaits=(), corridor_gaits=(), settle_s=0.4)
+    cks = load_checkpoints({"small": SMALL})
+    results = {b: run_benchmark(cks, grid, b, tmp_path / b, progress=False) for b in ("batched", "drake")}
+    out = tmp_path / "batched"
+    saved = json.loads((out / "results.json").read_text())
+    assert [r["cell"] for r in saved["cells"]] == ["trot vx=0.5", "trot vx=0.5 wz=+0.3"]
+    assert len(saved["trials"]) == 4 and saved["protocol"]["seeds"] == [0, 1]
+    assert saved["protocol"]["checkpoints"][0]["step"] == json.loads((SMALL / "checkpoint.json").read_text())["step"] and len(saved["protocol"]["checkpoints"][0]["sha256"]) == 64
+    assert "| trot vx=0.5 wz=+0.3 | small | 2/2 | – | 1.64 |" in (out / "table.md").read_text()  # 2 x 41 ticks
+    assert (out / "speed.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for b, d in zip(results["batched"]["trials"], results["drake"]["trials"]):
+        assert (b["cell"], b["seed"], b["survived"], b["counted_ticks"]) == (d["cell"], d["seed"], d["survived"], d["counted_ticks"])
+        # same planner noise and timing: only MJX float32 vs MuJoCo C float64 drift separates the two
+        assert b["vx_achieved"] == pytest.approx(d["vx_achieved"], abs=0.02)
+    assert results["batched"]["trials"][0]["counted_ticks"] == 41  # ticks 20 .. 60 of a 1.2 s run (x_60 at the end)

@@ -1,0 +1,189 @@
+"""Disturbance injectors: their definitions, the Drake diagram against the batched backend on shared seeds, and
+zero-magnitude entries leaving a trial bit-identical to none.
+
+Every batched rollout here has N trials (as in test_montecarlo_batched), so the MJX steps and the sampler compile
+once for the module (and hit the persistent cache afterwards).
+"""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.montecarlo import batched
+from dynaflow_drake.physics.model import body_id, load_model
+from dynaflow_drake.robot import state as S
+from dynaflow_drake.systems import disturbances as dist
+
+N = 16
+TROT = """duration: 1.0
+failure: push
+robot: !MujocoGo1 {}
+controller: !DynaFlow {planner: {checkpoint: models/checkpoints/dynaflow_go1}, actions_per_plan: 3}
+commands: [{start_time: 0.0, gait: trot, velocity: [1.0, 0.0, 0.0], ramp_time: 0.5}]
+plots: false
+visualization: {replay_html: false}
+"""
+# One random variant per kind, strong enough to change the trace well beyond the agreement tolerances.
+INJECTORS = {
+    "sensor_noise": "!RandomSensorNoise {joint_position_std: [0.01, 0.03], joint_velocity_std: [0.1, 0.3], "
+                    "gyro_std: [0.05, 0.2], orientation_std: [0.01, 0.03], base_velocity_std: [0.02, 0.05], "
+                    "joint_position_bias: 0.02, gyro_bias: 0.05, orientation_bias: 0.05, base_velocity_bias: 0.1}",
+    "latency": "!RandomLatency {observation_ticks: [0, 2], actuation_ticks: [0, 2], drop_probability: [0.0, 0.3], "
+               "late_probability: [0.0, 0.3], late_ticks: [1, 3]}",
+    "motor_strength": "!RandomMotorStrength {strength: [0.5, 0.9], torque_limit: [0.4, 0.8]}",
+    "payload": "!RandomPayload {mass: [2.0, 5.0], com_offset: [0.05, 0.03, 0.02]}",
+    "ground": "!RandomGround {friction: [0.2, 0.5], slope_deg: [3.0, 8.0]}",
+}
+ZERO = ("!RandomSensorNoise {}, !Latency {}, !RandomMotorStrength {}, "
+        "!Payload {mass: 0.0, com_offset: [0.0, 0.0, 0.0]}, !Ground {friction: 0.8}")
+
+
+def _trials(extra: str = "") -> list:
+    s = sc.load_scenario(scenario_text=TROT + (f"disturbances: [{extra}]\n" if extra else ""))
+    return [dataclasses.replace(s, random_seed=100 + 7 * b) for b in range(N)]
+
+
+def _drake(trial):
+    from dynaflow_drake.composition.station import build_diagram
+    from dynaflow_drake.composition.runner import simulate, summarize
+
+    built = build_diagram(trial, progress=False)
+    result = simulate(built, progress=False)
+    return result.states()[1], result.logs["action"], summarize(built, result)
+
+
+# ----------------------------------------------------------------------------------- definitions
+
+
+def _link_reference(delay, late, p_drop, p_late, draws, U):
+    """The CommandLink rule written out: arrival tick per send, then newest arrival per tick, else hold."""
+    arrival = [None if r < p_drop else k + delay + (late if r < p_drop + p_late else 0) for k, r in enumerate(draws)]
+    applied, last = [], np.zeros(U.shape[1])
+    for k in range(len(U)):
+        sends = [j for j, a in enumerate(arrival) if a == k]
+        if sends:
+            last = U[max(sends)]
+        applied.append(last)
+    return np.array(applied)
+
+
+@pytest.mark.parametrize("delay, late, p_drop, p_late", [(0, 1, 0.0, 0.0), (2, 1, 0.0, 0.0), (0, 2, 0.0, 1.0),
+                                                         (1, 3, 0.2, 0.4), (0, 1, 1.0, 0.0)])
+def test_command_link_follows_its_rule(delay, late, p_drop, p_late):
+    seeds, ticks = [11, 12, 13], 60
+    U = np.random.default_rng(0).uniform(-1, 1, (ticks, 3, 12))
+    link = dist.CommandLink([dist.LatencySpec(0, delay, p_drop, p_late, late)] * 3, seeds, [4] * 3)
+    got = np.stack([link.step(k, U[k]) for k in range(ticks)], axis=1)
+    for b, seed in enumerate(seeds):
+        draws = [np.random.default_rng([seed, dist.LINK_STREAM, 4, k]).random() if p_drop + p_late else 1.0 for k in range(ticks)]
+        assert np.array_equal(got[b], _link_reference(delay, late, p_drop, p_late, draws, U[:, b]))
+    if p_drop == 1.0:
+        assert not got.any()  # nothing ever arrives: the nominal pose
+    if delay and not (p_drop or p_late):
+        assert np.array_equal(got[:, delay:], U[:-delay].transpose(1, 0, 2)) and not got[:, :delay].any()
+
+
+def test_delay_line_per_trial_delays():
+    x0 = np.zeros((3, 2))
+    line = dist.DelayLine([0, 1, 3], x0)
+    outs = []
+    for k in range(1, 7):
+        x = np.full((3, 2), float(k))
+        outs.append(line.output(x)[:, 0])
+        line.push(x)
+    assert np.array_equal(np.array(outs).T, [[1, 2, 3, 4, 5, 6], [0, 1, 2, 3, 4, 5], [0, 0, 0, 1, 2, 3]])
+
+
+def test_corrupt_state_bias_and_rotation(home):
+    zero = dist.NoiseSpec(np.zeros(dist.NOISE_DIM), np.zeros(dist.NOISE_DIM))
+    assert dist.corrupt_state(home, zero, np.random.default_rng(0)) is home
+    bias = np.zeros(dist.NOISE_DIM)
+    bias[:12], bias[24:27], bias[30:] = 0.01, [0.1, 0.0, 0.0], [0.0, 0.2, 0.0]  # joints, gyro, a 0.2 rad pitch rotation
+    x = dist.corrupt_state(home, dist.NoiseSpec(np.zeros(dist.NOISE_DIM), bias), np.random.default_rng(0))
+    assert np.allclose(x[S.JOINT_POS] - home[S.JOINT_POS], 0.01) and np.allclose(x[S.BASE_ANGVEL] - home[S.BASE_ANGVEL], [0.1, 0, 0])
+    assert np.linalg.norm(x[S.BASE_QUAT]) == pytest.approx(1.0)
+    assert 2 * np.arccos(abs(x[S.BASE_QUAT] @ home[S.BASE_QUAT])) == pytest.approx(0.2, abs=1e-9)
+
+
+def test_plant_params_identity_is_exact_and_payload_is_physical(cfg):
+    identity = dist.PlantParams(np.ones(12), np.ones(12), 0.0, np.zeros(3), None, 0.0, 0.0)
+    m, m0 = dist.apply_plant_params(load_model(cfg), identity), load_model(cfg)
+    for name in ("body_mass", "body_ipos", "body_inertia", "body_iquat", "body_subtreemass", "geom_friction",
+                 "actuator_gainprm", "actuator_biasprm", "actuator_forcerange"):
+        assert np.array_equal(getattr(m, name), getattr(m0, name)), name
+    offset = np.array([0.04, -0.02, 0.01])
+    m = dist.apply_plant_params(load_model(cfg), identity._replace(payload_mass=3.0, com_offset=offset))
+    t = body_id(m, "trunk")
+    assert m.body_mass[t] == pytest.approx(m0.body_mass[t] + 3.0)
+    assert np.allclose(m.body_ipos[t], m0.body_ipos[t] + offset)
+    assert m.body_subtreemass[0] == pytest.approx(m0.body_subtreemass[0] + 3.0)  # mj_setConst ran
+    rot0, rot = np.empty(9), np.empty(9)
+    mujoco.mju_quat2Mat(rot0, m0.body_iquat[t])
+    mujoco.mju_quat2Mat(rot, m.body_iquat[t])
+    rot0, rot = rot0.reshape(3, 3), rot.reshape(3, 3)
+    point = m0.body_ipos[t] + offset * (m0.body_mass[t] + 3.0) / 3.0  # where the point mass sits
+
+    def shift(d):
+        return d @ d * np.eye(3) - np.outer(d, d)
+
+    expected = (rot0 @ np.diag(m0.body_inertia[t]) @ rot0.T + m0.body_mass[t] * shift(-offset)
+                + 3.0 * shift(point - m.body_ipos[t]))
+    assert np.allclose(rot @ np.diag(m.body_inertia[t]) @ rot.T, expected, atol=1e-12)
+
+
+def test_plant_steps_the_edited_model_as_mujoco_does(cfg, mid_stride):
+    """MujocoGo1Plant (its own PD law, scaled by the model's gain) against the edited model's position actuators
+    (what MJX steps), for weak motors with reduced torque limits."""
+    from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant
+
+    u = np.random.default_rng(3).uniform(-1, 1, 12)
+    p = dist.PlantParams(np.linspace(0.4, 0.9, 12), np.full(12, 0.3), 0.0, np.zeros(3), None, 0.0, 0.0)
+    states = []
+    for params in (p, p._replace(strength=np.ones(12), torque_limit=np.ones(12))):
+        m = dist.apply_plant_params(load_model(cfg), params)
+        d = mujoco.MjData(m)
+        d.qpos, d.qvel = mid_stride[: S.NQ], mid_stride[S.NQ:]
+        d.ctrl = cfg.action_to_target(u)
+        mujoco.mj_step(m, d, nstep=cfg.substeps)
+        plant = MujocoGo1Plant(cfg, mid_stride, model=dist.apply_plant_params(load_model(cfg), params))
+        context = plant.CreateDefaultContext()
+        plant.GetInputPort("action").FixValue(context, u)
+        x = plant.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[: S.STATE_DIM]
+        assert np.abs(x - np.concatenate([d.qpos, d.qvel])).max() < 1e-9
+        states.append(x)
+    assert np.abs(states[0] - states[1]).max() > 1e-2  # the weak motors matter
+
+
+# ------------------------------------------------------------------------- Drake against batched
+
+
+@pytest.mark.parametrize("kind", INJECTORS)
+def test_drake_and_batched_agree_on_shared_seeds(kind):
+    trials = _trials(INJECTORS[kind])
+    r = batched.rollout_trials(trials)
+    plain = batched.rollout_trials(_trials())
+    n = min(r.states.shape[1], plain.states.shape[1])
+    assert np.abs(r.states[:, :n, :3] - plain.states[:, :n, :3]).max() > 0.1, "the injector should change the trace"
+    for b in (0, 5):
+        X, U, s = _drake(trials[b])
+        # Same per-trial draws and planner noise: what is left is MJX float32 vs MuJoCo C float64 rounding (see
+        # test_montecarlo_batched), amplified by contacts later in the run. Measured over the first 20 ticks:
+        # actions <= 8e-4, base height <= 1e-5 m (a disturbance off by one tick or one draw moves the trace by
+        # 0.2-0.4 m within the second, the check above). Over the whole second the base height stays within 2 cm
+        # (measured: <= 1e-4 m, and 1.2 cm on the slippery slope, where sliding feet amplify rounding), far inside
+        # the ~10 cm margin above the 0.15 m failure height, and survival is the same.
+        assert np.abs(U[:20] - r.actions[b, :20]).max() < 2e-3
+        assert np.abs(X[:21, 2] - r.states[b, :21, 2]).max() < 1e-4
+        assert np.abs(X[:, 2] - r.states[b, : len(X), 2]).max() < 0.02 and bool(r.survived[b]) == s["survived"]
+
+
+def test_zero_magnitude_entries_are_bit_identical_to_none():
+    none, zero = _trials(), _trials(ZERO)
+    r0, rz = batched.rollout_trials(none), batched.rollout_trials(zero)
+    assert np.array_equal(r0.states, rz.states) and np.array_equal(r0.actions, rz.actions)
+    X0, U0, _ = _drake(none[3])
+    Xz, Uz, _ = _drake(zero[3])
+    assert np.array_equal(X0, Xz) and np.array_equal(U0, Uz)

@@ -1,0 +1,71 @@
+"""The receding-horizon core (control.receding_horizon) on hand cases: latency, NaN fallback, exhaustion."""
+
+import numpy as np
+import pytest
+
+from dynaflow_drake.control.receding_horizon import RecedingHorizon
+from dynaflow_drake.errors import UserInputError
+
+
+def coded(plan: int, batch: int = 1, horizon: int = 16) -> np.ndarray:
+    """Plan number `plan` whose action i is the constant 100 * plan + i + 1 (never 0, the hold action)."""
+    return np.broadcast_to((100.0 * plan + np.arange(horizon) + 1)[None, :, None], (batch, horizon, 12)).copy()
+
+
+def run(core: RecedingHorizon, ticks: int, usable=lambda j: True) -> np.ndarray:
+    """(ticks, B) first action component per tick; plan j (made at tick j * actions_per_plan) is coded(j)."""
+    out = []
+    for k in range(ticks):
+        if core.wants_plan(k):
+            j = k // core.actions_per_plan
+            actions = coded(j, core.batch, core.horizon)
+            ok = np.broadcast_to(usable(j), (core.batch,))
+            actions[~ok] = np.nan  # an unusable plan's content must never reach an action
+            core.submit(k, actions, ok)
+        out.append(core.action(k)[:, 0])
+    return np.array(out)
+
+
+def test_no_latency_executes_the_first_actions_of_each_plan():
+    a = run(RecedingHorizon(1, 16, 5), 12)[:, 0]
+    np.testing.assert_array_equal(a, [1, 2, 3, 4, 5, 101, 102, 103, 104, 105, 201, 202])
+
+
+def test_latency_holds_until_the_first_plan_then_shifts_every_plan():
+    core = RecedingHorizon(1, 16, 5, latency_ticks=2)
+    a = run(core, 13)[:, 0]
+    # plan j is made at tick 5j, takes effect at 5j + 2, and its index i is the action of tick 5j + i
+    np.testing.assert_array_equal(a, [0, 0, 3, 4, 5, 6, 7, 103, 104, 105, 106, 107, 203])
+    assert core.hold_ticks.tolist() == [2]
+
+
+def test_latency_equal_to_actions_per_plan_keeps_each_pending_plan():
+    a = run(RecedingHorizon(1, 4, 2, latency_ticks=2), 7)[:, 0]
+    np.testing.assert_array_equal(a, [0, 0, 3, 4, 103, 104, 203])
+
+
+def test_unusable_plan_falls_back_per_trial_then_holds_when_exhausted():
+    # Trial 1 rejects plans 1-3: plan 0 runs to its horizon (ticks 0-15), then the zero action until plan 4.
+    core = RecedingHorizon(2, 16, 5)
+    a = run(core, 22, usable=lambda j: np.array([True, j not in (1, 2, 3)]))
+    np.testing.assert_array_equal(a[:, 0], [100 * (k // 5) + k % 5 + 1 for k in range(22)])
+    np.testing.assert_array_equal(a[:16, 1], np.arange(1, 17))
+    np.testing.assert_array_equal(a[16:, 1], [0, 0, 0, 0, 401, 402])
+    assert core.hold_ticks.tolist() == [0, 4]
+
+
+def test_state_vector_round_trip_resumes_the_same_actions():
+    core = RecedingHorizon(2, 16, 5, latency_ticks=3)
+    run(core, 7)  # a pending plan (made at tick 5, due at tick 8) is in flight
+    fresh = RecedingHorizon(2, 16, 5, latency_ticks=3)
+    fresh.set_state_vector(core.state_vector())
+    np.testing.assert_array_equal([fresh.action(k) for k in (7, 8)], [core.action(k) for k in (7, 8)])
+    assert fresh.action(8)[0, 0] == 104  # plan 1 (made at 5) index 3
+    with pytest.raises(ValueError, match="expected"):
+        fresh.set_state_vector(core.state_vector()[:-1])
+
+
+@pytest.mark.parametrize("apc,latency", [(0, 0), (5, 6), (14, 3), (17, 0)])
+def test_impossible_timing_is_a_user_error(apc, latency):
+    with pytest.raises(UserInputError, match="latency_ticks <= actions_per_plan"):
+        RecedingHorizon(1, 16, apc, latency)
