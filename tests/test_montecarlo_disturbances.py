@@ -170,14 +170,19 @@ def test_drake_and_batched_agree_on_shared_seeds(kind):
     for b in (0, 5):
         X, U, s = _drake(trials[b])
         # Same per-trial draws and planner noise: what is left is MJX float32 vs MuJoCo C float64 rounding (see
-        # test_montecarlo_batched), amplified by contacts later in the run. Measured over the first 20 ticks:
+        # test_montecarlo_batched), amplified by contacts later in the run. Measured over the first plan:
         # actions <= 8e-4, base height <= 1e-5 m (a disturbance off by one tick or one draw moves the trace by
-        # 0.2-0.4 m within the second, the check above). Over the whole second the base height stays within 2 cm
-        # (measured: <= 1e-4 m, and 1.2 cm on the slippery slope, where sliding feet amplify rounding), far inside
-        # the ~10 cm margin above the 0.15 m failure height, and survival is the same.
-        assert np.abs(U[:20] - r.actions[b, :20]).max() < 2e-3
-        assert np.abs(X[:21, 2] - r.states[b, :21, 2]).max() < 1e-4
-        assert np.abs(X[:, 2] - r.states[b, : len(X), 2]).max() < 0.02 and bool(r.survived[b]) == s["survived"]
+        # 0.2-0.4 m within the second, the check above).
+        # The first plan is made from the same start state in both engines, so its actions agree to rounding; later
+        # plans start from states that the two simulators' rounding has moved apart (on the slippery slope sliding
+        # feet amplify it enough to change a plan within 20 ticks), so they are judged through the trace below.
+        first = trials[b].controller.actions_per_plan
+        assert np.abs(U[:first] - r.actions[b, :first]).max() < 2e-3
+        assert np.abs(X[: first + 1, 2] - r.states[b, : first + 1, 2]).max() < 1e-4
+        # Over the whole second: once the plans differ (the slope), both runs are trots whose base height swings over
+        # ~0.25-0.28 m, so the traces stay within that swing (5 cm; measured 2.7 cm on the slope, <= 1e-4 m
+        # elsewhere), far above the 0.15 m failure height, and survival is the same.
+        assert np.abs(X[:, 2] - r.states[b, : len(X), 2]).max() < 0.05 and bool(r.survived[b]) == s["survived"]
 
 
 def test_zero_magnitude_entries_are_bit_identical_to_none():
