@@ -1,10 +1,36 @@
-"""Run a jitted function over arrays of any length in fixed-size batches, so one compile serves all."""
+"""Run a jitted function over arrays of any length in fixed-size batches, so one compile serves all; and the
+guards for large batched MJX derivative work on a CPU (sub-batches, one BLAS thread)."""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+from pathlib import Path
+
 import jax.numpy as jnp
 import numpy as np
+import scipy
 from tqdm import tqdm
+
+# Rows per jax.lax.map sub-batch for batched MJX derivatives (the SAE solver, guidance): on a CPU, XLA's batched
+# LAPACK kernels under MJX's derivatives can deadlock over a large vmapped batch.
+SUB_BATCH = 32
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """Scipy's bundled OpenBLAS (jaxlib's CPU LAPACK) on one thread for the block, if it is there."""
+    libs = sorted((Path(scipy.__file__).parent.parent / "scipy.libs").glob("libscipy_openblas*.so"))
+    if not libs:
+        yield
+        return
+    blas = ctypes.CDLL(str(libs[0]))
+    threads = blas.scipy_openblas_get_num_threads()
+    blas.scipy_openblas_set_num_threads(1)
+    try:
+        yield
+    finally:
+        blas.scipy_openblas_set_num_threads(threads)
 
 
 def in_padded_batches(fn, inputs: tuple[np.ndarray, ...], batch: int, progress: bool = False, desc: str = "batches", dtype=None):

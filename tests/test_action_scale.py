@@ -9,7 +9,6 @@ import pytest
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.baselines.inverse_dynamics import IDConfig, InverseDynamics, check_same_robot, init_params
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.planner import load_planner

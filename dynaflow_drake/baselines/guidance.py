@@ -17,15 +17,19 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from dynaflow_drake.batching import SUB_BATCH
 from dynaflow_drake.flow.paths import target_to_velocity
 from dynaflow_drake.physics.mjx_rollout import get_physics
 
 
 def sae_objective(step, inverse_dynamics, x0, X):
-    """G per plan (B,): summed squared one-step residuals of plans X (B, H, 37) from x0 (B, 37) under f with ID's actions."""
+    """G per plan (B,): summed squared one-step residuals of plans X (B, H, 37) from x0 (B, 37) under f with ID's actions.
+
+    f runs batching.SUB_BATCH transitions at a time (jax.lax.map), as the SAE solver does (see there)."""
     prev = jnp.concatenate([x0[:, None], X[:, :-1]], axis=1)
     u = inverse_dynamics(prev, X)
-    reached = jax.vmap(jax.vmap(step))(prev, u)
+    flat = lambda a: a.reshape(-1, a.shape[-1])
+    reached = jax.lax.map(lambda a: step(*a), (flat(prev), flat(u)), batch_size=SUB_BATCH).reshape(X.shape)
     return jnp.sum((reached - X) ** 2, axis=(1, 2))
 
 

@@ -85,7 +85,7 @@ def _fit(config: IDConfig, norm: Standardizer, x, xn, u, progress: bool):
     opt_state = optimizer.init(params)
 
     @jax.jit
-    def update(params, opt_state, key):
+    def update(params, opt_state, key, feats, target):  # the data as arguments, not compile-time constants
         idx = jax.random.randint(key, (config.batch_size,), 0, feats.shape[0])
         loss, grads = jax.value_and_grad(lambda p: jnp.mean((net.apply(p, feats[idx]) - target[idx]) ** 2))(params)
         updates, opt_state = optimizer.update(grads, opt_state, params)
@@ -93,7 +93,7 @@ def _fit(config: IDConfig, norm: Standardizer, x, xn, u, progress: bool):
 
     losses = []
     for step in tqdm(range(config.steps), desc="train inverse dynamics", unit="step", disable=not progress):
-        params, opt_state, loss = update(params, opt_state, jax.random.fold_in(key, step + 1))
+        params, opt_state, loss = update(params, opt_state, jax.random.fold_in(key, step + 1), feats, target)
         losses.append(loss)
     return params, float(np.mean(jax.device_get(losses[-100:])))
 

@@ -15,8 +15,7 @@ import time
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
-
-from dynaflow_drake.eval.methods import PHI_RULE, MethodSpec
+from dynaflow_drake.eval.methods import PHI_RULE, MethodSpec, methods_from_checkpoints, parse_method
 
 DATA_LABEL = "Data"
 CHECKPOINT_RULE = ("the EMA weights of the checkpoint each directory holds (its checkpoint.json 'step'; the trainer "
@@ -37,7 +36,7 @@ def register(subparsers, bench) -> None:
                          "gives NAME-State and NAME-Rollout")
     ev.add_argument("--method", action="append", default=[], metavar="NAME=KIND:CHECKPOINT[,key=value...]",
                     help="any method of dynaflow_drake.eval.methods.KINDS on a checkpoint (repeat), e.g. "
-                         "Guidance=guidance:runs/vanilla,scale=0.01 or Projection=projection:runs/vanilla")
+                         "Guidance=guidance:runs/vanilla,scale=3e-5,steps=30 or Projection=projection:runs/vanilla")
     add_protocol_arguments(ev)
     ev.set_defaults(func=_evaluate)
     tables.register(subparsers)
@@ -82,8 +81,6 @@ def parse_checkpoints(specs: list[str]) -> dict[str, Path]:
 
 def parse_methods(checkpoints: list[str], methods: list[str]) -> dict[str, MethodSpec]:
     """The entries of `--checkpoint` and `--method` options, in order, with one-line errors for clashing labels."""
-    from dynaflow_drake.eval.methods import methods_from_checkpoints, parse_method
-
     out = methods_from_checkpoints(parse_checkpoints(checkpoints))
     for spec in methods:
         label, method = parse_method(spec)

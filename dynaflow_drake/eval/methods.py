@@ -223,6 +223,7 @@ def _compile_guidance(planner, checkpoint: Path, id_model, flow_steps: int):
     import jax.numpy as jnp
 
     from dynaflow_drake.baselines.guidance import guided_sample
+    from dynaflow_drake.batching import one_blas_thread
     from dynaflow_drake.flow.checkpoint import load_checkpoint
     from dynaflow_drake.flow.sampler import initial_noise
 
@@ -237,7 +238,9 @@ def _compile_guidance(planner, checkpoint: Path, id_model, flow_steps: int):
         shift = np.zeros_like(x0)
         shift[:, :2] = x0[:, :2]
         z0 = initial_noise(model, jax.random.PRNGKey(key), x0.shape[0])
-        states = run(params, id_model.params, jnp.asarray(x0 - shift), jnp.asarray(c, jnp.float32), z0, jnp.float32(scale), int(steps))
-        return np.asarray(states) + shift[:, None, :]
+        with one_blas_thread():  # the SAE solver's guard against OpenBLAS threads on shared cores
+            states = np.asarray(run(params, id_model.params, jnp.asarray(x0 - shift), jnp.asarray(c, jnp.float32), z0,
+                                    jnp.float32(scale), int(steps)))
+        return states + shift[:, None, :]
 
     return sample

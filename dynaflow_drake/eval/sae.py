@@ -38,17 +38,13 @@ thread.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import functools
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy
 
-from dynaflow_drake.batching import in_padded_batches
+from dynaflow_drake.batching import SUB_BATCH, in_padded_batches, one_blas_thread
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.physics.mjx_rollout import get_physics
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
@@ -62,7 +58,6 @@ RESTARTS = 3
 CANDIDATES = 256
 SEED = 0
 BATCH = 128
-SUB_BATCH = 32
 
 
 def solver_settings(iterations: int = ITERATIONS, tol: float = TOL, damping: float = DAMPING, precision: str = "float32",
@@ -125,22 +120,6 @@ def _solver(cfg: Go1Config, precision: str, iterations: int, tol: float, damping
     return jax.jit(run), phys.dtype, (np.asarray(lower), np.asarray(upper))
 
 
-@contextlib.contextmanager
-def _one_blas_thread():
-    """Scipy's bundled OpenBLAS (jaxlib's CPU LAPACK) on one thread for the block, if it is there."""
-    libs = sorted((Path(scipy.__file__).parent.parent / "scipy.libs").glob("libscipy_openblas*.so"))
-    if not libs:
-        yield
-        return
-    blas = ctypes.CDLL(str(libs[0]))
-    threads = blas.scipy_openblas_get_num_threads()
-    blas.scipy_openblas_set_num_threads(1)
-    try:
-        yield
-    finally:
-        blas.scipy_openblas_set_num_threads(threads)
-
-
 def solve_inverse_dynamics(cfg: Go1Config, x, x_next, iterations: int = ITERATIONS, tol: float = TOL,
                            damping: float = DAMPING, precision: str = "float32", batch: int = BATCH,
                            restarts: int = RESTARTS, seed: int = SEED, candidates: int = CANDIDATES, progress: bool = False):
@@ -169,7 +148,7 @@ def solve_inverse_dynamics(cfg: Go1Config, x, x_next, iterations: int = ITERATIO
     xs_all, xn_all = np.tile(x, (restarts + 1, 1)), np.tile(x_next, (restarts + 1, 1))
     rows = starts.shape[0]
     chunk = -(-min(batch, rows) // SUB_BATCH) * SUB_BATCH
-    with _one_blas_thread():
+    with one_blas_thread():
         u, r = in_padded_batches(run, (xs_all, xn_all, starts), chunk, progress, "inverse dynamics", dtype)
     u, r = u.reshape(restarts + 1, n, -1), r.reshape(restarts + 1, n)
     best = np.argmin(r, axis=0)

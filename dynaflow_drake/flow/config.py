@@ -91,10 +91,9 @@ class TrainConfig:
         """A preset ('default', 'small', 'gallop', 'default-fast', 'command-fast', 'command-small') or a YAML/JSON file path."""
         presets = {
             "default": {},
-            "small": {"model": "small", "batch_size": 64, "steps": 2000, "log_every": 20, "checkpoint_every": 250},
+            "small": _SMALL,
             # one retargeted clip (docs/mocap.md): no trajectory to hold out; a CPU-sized run
-            "gallop": {"model": "small", "batch_size": 64, "steps": 3500, "learning_rate": 5e-4, "held_out_fraction": 0.0,
-                       "log_every": 20, "checkpoint_every": 250},
+            "gallop": {**_SMALL, "steps": 3500, "learning_rate": 5e-4, "held_out_fraction": 0.0},
             **FAST_PRESETS,
         }
         if spec in presets:
@@ -136,8 +135,9 @@ _FAST = {"batch_size": 4096, "steps": 6250, "learning_rate": 4e-4, "warmup_steps
 _COMMAND = {"state_weights": {"base_xy": 8.0, "base_linvel_xy": 4.0, "base_angvel": 0.5, "base_height": 0.5,
                               "roll_pitch": 0.5, "base_linvel_z": 0.5},
             "flow_time_power": 2.0, "state_std_floor": 0.02, "command_error_input": True}
+_SMALL = {"model": "small", "batch_size": 64, "steps": 2000, "log_every": 20, "checkpoint_every": 250}  # CPU-sized
 FAST_PRESETS = {
     "default-fast": _FAST,
     "command-fast": {**_FAST, **_COMMAND},
-    "command-small": {**_COMMAND, "model": "small", "batch_size": 64, "steps": 2000, "log_every": 20, "checkpoint_every": 250},
+    "command-small": {**_SMALL, **_COMMAND},
 }
