@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import tempfile
@@ -27,9 +28,7 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
 
 def png_bytes(fig, dpi: int = 120) -> bytes:
     """Render a matplotlib figure to PNG bytes and close it."""
-    import io
-
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when a figure is rendered (this module is imported at CLI startup)
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)

@@ -8,7 +8,7 @@ import platform
 
 def machine_info() -> dict:
     """CPU, core count and JAX backend/devices, for benchmark output."""
-    import jax
+    import jax  # JAX: only when called (a utility importable anywhere, even where JAX is not)
 
     cpu = platform.processor() or platform.machine()
     try:

@@ -69,7 +69,7 @@ KINDS = {
         "wrong_type": (b"learning_rate: fast\n", "learning_rate: expected a number, got 'fast'"),
         "yaml11_float": (b"learning_rate: 2e-4\n", "learning_rate: expected a number (YAML reads 2e-4 as text"),
         "wrong_nested_type": (b"state_weights: {joint_position: heavy}\n", "state_weights.joint_position: expected a number"),
-        "unhashable_preset": (b"preset: [small]\n", "preset: expected a preset name, got list"),
+        "unhashable_preset": (b"preset: [small]\n", "preset: expected str, got a list"),
         "unknown_key": (b"stepz: 10\n", "unknown keys ['stepz']"),
     }),
 }

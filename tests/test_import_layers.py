@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "dynaflow_drake"
-UTILITIES = {"errors", "io", "machine", "jax_setup", "batching", "yaml_input"}  # importable from anywhere
+UTILITIES = {"errors", "io", "machine", "jax_setup", "batching", "yaml_input", "config_schema"}  # importable from anywhere
 # each unit (a subpackage, or a top-level module) and the units it may import besides the utilities
 ALLOWED = {
     "robot": set(),
@@ -59,8 +59,33 @@ def wrong_way_imports(package: Path = PACKAGE) -> list[str]:
     return bad
 
 
+def unexplained_function_imports(package: Path = PACKAGE) -> list[str]:
+    """'file:line' of every import inside a function whose line carries no comment saying why it is not at the top."""
+    out = set()
+    for path in sorted(package.rglob("*.py")):
+        text = path.read_text()
+        lines = text.splitlines()
+        for fn in ast.walk(ast.parse(text)):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out |= {f"{path.relative_to(package)}:{node.lineno}" for node in ast.walk(fn)
+                        if isinstance(node, (ast.Import, ast.ImportFrom)) and "#" not in lines[node.lineno - 1]}
+    return sorted(out)
+
+
 def test_no_wrong_way_imports():
     assert wrong_way_imports() == []
+
+
+def test_imports_inside_functions_say_why():
+    """An import stays inside a function only to keep a heavy or optional dependency (pydrake, JAX, matplotlib, ray,
+    brax, ... at CLI startup or where a module's other users need none) or an import cycle out of its module's
+    import; a trailing comment says which. Every other import is at the module's top."""
+    assert unexplained_function_imports() == []
+
+
+def test_a_planted_unexplained_import_is_caught(tmp_path):
+    (tmp_path / "m.py").write_text("import sys\n\n\ndef f():\n    import ray  # ray: optional\n\n\ndef g():\n    import json\n")
+    assert unexplained_function_imports(tmp_path) == ["m.py:9"]
 
 
 def test_a_planted_wrong_way_import_is_caught(tmp_path):

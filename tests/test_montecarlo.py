@@ -54,7 +54,7 @@ BAD_SPECS = {
     "no methods": ("trials: 4\n", "methods: expected at least one"),
     "unknown key": (M + "trails: 4\n", "trails: unknown key"),
     "bad push range": (M + "push: {magnitude: [50, 0]}\n", "push.magnitude: expected [min, max]"),
-    "tag outside an entry": (M + "push: !RandomPush {magnitude: [0, 1]}\n", "push: expected a mapping of [min, max] ranges"),
+    "tag outside an entry": (M + "push: !RandomPush {magnitude: [0, 1]}\n", "push: unexpected tag !RandomPush"),
     "unknown disturbance tag": (M + "disturbances: [!Wind {speed: 3}]\n", "disturbances[0]: unknown tag !Wind"),
     "bad entry value": (M + "disturbances: [!Payload {mass: -2}]\n", "disturbances[0].mass: expected a number in [0, inf]"),
     "sweep of no field": (M + "sweeps: {p: {disturbance: !Payload {}, weight: [1]}}\n", "sweeps.p.weight: not a field of !Payload"),

@@ -19,8 +19,8 @@ def register(subparsers, bench) -> None:
 
 
 def _train_id(args) -> int:
-    from dynaflow_drake.baselines.id_train import train_inverse_dynamics
-    from dynaflow_drake.baselines.inverse_dynamics import IDConfig
+    from dynaflow_drake.baselines.id_train import train_inverse_dynamics  # JAX: only for this command
+    from dynaflow_drake.baselines.inverse_dynamics import IDConfig  # flax: only for this command
 
     given = {"steps": args.steps, "batch_size": args.batch_size, "hidden": args.hidden, "learning_rate": args.learning_rate,
              "held_out_fraction": args.held_out_fraction, "seed": args.seed}

@@ -20,6 +20,8 @@ from tqdm import tqdm
 
 from dynaflow_drake.baselines.inverse_dynamics import MLP, IDConfig, InverseDynamics, features, init_params, save_inverse_dynamics
 from dynaflow_drake.baselines.stepper import OneStep
+from dynaflow_drake.data.dataset import dataset_hash, load_dataset
+from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow.checkpoint import MANIFEST
 from dynaflow_drake.flow.normalizer import Standardizer
@@ -48,9 +50,6 @@ def dataset_robot(ds, where: str) -> Go1Config:
 
 def train_inverse_dynamics(dataset_path: Path, config: IDConfig, out: Path, progress: bool = True) -> dict:
     """Train, measure the held-out error, save the checkpoint into `out`; returns the manifest's `held_out` block."""
-    from dynaflow_drake.data.dataset import dataset_hash, load_dataset
-    from dynaflow_drake.data.split import split_by_trajectory
-
     out = Path(out)
     if (out / MANIFEST).exists():
         raise UserInputError(f"{out}: already holds a checkpoint; choose another --out")

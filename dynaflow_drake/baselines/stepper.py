@@ -1,4 +1,4 @@
-"""Φ's one-step f over many (state, action) rows, numpy in and out: MuJoCo C on a CPU, MJX on an accelerator.
+"""Φ's one-step f over many (state, action) rows, numpy in and out: MuJoCo C or MJX (physics.backend.use_mujoco_c).
 
 On a CPU the rows run through mujoco.rollout (C, float64; the same model and semantics as
 physics.mujoco_rollout.MujocoRollout.step: qpos/qvel set, every action held for cfg.substeps
@@ -7,11 +7,11 @@ physics steps); on an accelerator through the shared jitted MJX step (float32).
 
 from __future__ import annotations
 
-import jax
 import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from dynaflow_drake.physics.backend import use_mujoco_c
 from dynaflow_drake.physics.model import load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
@@ -24,7 +24,7 @@ class OneStep:
 
     def __init__(self, cfg: Go1Config, backend: str | None = None):
         self.cfg = cfg
-        self.backend = backend or ("mujoco" if jax.default_backend() == "cpu" else "mjx")
+        self.backend = backend or ("mujoco" if use_mujoco_c() else "mjx")
         if self.backend == "mujoco":
             self._model = load_model(cfg)
             self._data = mujoco.MjData(self._model)
@@ -32,7 +32,7 @@ class OneStep:
             if size != 1 + S.STATE_DIM:
                 raise RuntimeError(f"MuJoCo full-physics state has {size} entries, expected 1 + 37 (time, qpos, qvel)")
         else:
-            from dynaflow_drake.physics.mjx_rollout import jitted_step
+            from dynaflow_drake.physics.mjx_rollout import jitted_step  # MJX: only for the accelerator backend
 
             self._mjx = jitted_step(cfg, "float32")
 

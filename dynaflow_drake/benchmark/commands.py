@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from dynaflow_drake.benchmark.grid import GRIDS, describe
+from dynaflow_drake.eval.commands import parse_checkpoints
 
 def register(subparsers, bench) -> None:
     grids = "; ".join(describe(g) for g in GRIDS.values())
@@ -31,8 +33,7 @@ def register(subparsers, bench) -> None:
 
 
 def _closed_loop(args) -> int:
-    from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark
-    from dynaflow_drake.eval.commands import parse_checkpoints
+    from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark  # pydrake, JAX: only for this command
 
     checkpoints = load_checkpoints(parse_checkpoints(args.checkpoint))
     results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress)
@@ -42,9 +43,7 @@ def _closed_loop(args) -> int:
 
 
 def _command_response(args) -> int:
-    import json
-
-    from dynaflow_drake.benchmark.command_response import command_response, format_response
+    from dynaflow_drake.benchmark.command_response import command_response, format_response  # JAX: only for this command
 
     r = command_response(args.checkpoint, args.dataset, n_states=args.states)
     print(json.dumps(r) if args.json else format_response(r))

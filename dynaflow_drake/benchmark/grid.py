@@ -83,7 +83,7 @@ def describe(grid: Grid) -> str:
 
 
 def _tracking_scenario(cell: Cell, grid: Grid):
-    from dynaflow_drake.composition import scenario as sc
+    from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
 
     commands = [sc.CommandSegment(0.0, cell.gait, list(cell.velocity), RAMP_S)]
     if cell.kind == "switch":
@@ -93,7 +93,7 @@ def _tracking_scenario(cell: Cell, grid: Grid):
 
 
 def _file_scenario(cell: Cell, name: str):
-    from dynaflow_drake.composition import scenario as sc
+    from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
 
     s = sc.load_scenario(SCENARIOS / name)
     s.commands = [dataclasses.replace(c, gait=cell.gait) for c in s.commands]
@@ -103,8 +103,8 @@ def _file_scenario(cell: Cell, name: str):
 
 def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str) -> list:
     """The cell's validated trial scenarios (one per seed) driven by the checkpoint; no replay, no plots."""
-    from dynaflow_drake.composition import scenario as sc
-    from dynaflow_drake.montecarlo.batched import trial_scenario
+    from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
+    from dynaflow_drake.montecarlo.batched import trial_scenario  # pydrake, JAX: not at CLI startup (the CLI imports this module)
 
     if cell.kind in ("tracking", "switch"):
         base = _tracking_scenario(cell, grid)

@@ -37,10 +37,10 @@ def table_markdown(results: dict) -> str:
 def speed_figure_png(results: dict) -> bytes:
     """Per gait: commanded v_x (x) vs achieved mean v_x (y) of the straight tracking cells, one line per
     checkpoint (error bars: spread of the seeds' means, ±1 std; "k/n up" where some seeds fell), and the ideal diagonal."""
-    import matplotlib
+    import matplotlib  # matplotlib: only when the figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when the figure is drawn
 
     rows = [r for r in results["cells"] if r["kind"] == "tracking" and not any(r["command"][1:])]
     gaits = list(dict.fromkeys(r["gait"] for r in rows))

@@ -14,14 +14,22 @@ import time
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.benchmark import grid as G
 from dynaflow_drake.benchmark import report
 from dynaflow_drake.benchmark.metrics import pool, trial_metrics
+from dynaflow_drake.composition.runner import simulate, summarize
+from dynaflow_drake.composition.station import build_diagram, command_segments, load_scenario_planner
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.flow.checkpoint import MANIFEST, read_manifest
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.machine import machine_info
+from dynaflow_drake.montecarlo.batched import rollout_trials
 from dynaflow_drake.montecarlo.spec import METHODS
+from dynaflow_drake.physics.model import model_hash
+from dynaflow_drake.systems.command_source import command_at
 
 BACKENDS = ("batched", "drake")
 
@@ -40,8 +48,6 @@ class Checkpoint:
 
 def load_checkpoints(named: dict[str, Path]) -> list[Checkpoint]:
     """Checkpoint facts; refuse a missing folder or one whose method plans no actions (vanilla)."""
-    from dynaflow_drake.flow.checkpoint import MANIFEST, read_manifest
-
     out = []
     for name, path in named.items():
         path = sc.resolve_path(str(path), f"--checkpoint {name}", "checkpoint folder")
@@ -57,11 +63,6 @@ def load_checkpoints(named: dict[str, Path]) -> list[Checkpoint]:
 
 def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out: Path, progress: bool = True) -> dict:
     """Run the grid for every checkpoint; write out/results.json, table.md, speed.png; return results.json's dict."""
-    from tqdm import tqdm
-
-    from dynaflow_drake.machine import machine_info
-    from dynaflow_drake.physics.model import model_hash
-
     if backend not in BACKENDS:
         raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
     t0 = time.perf_counter()
@@ -105,25 +106,17 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
 
 def _tick_commands(trial: sc.Scenario, n: int, dt: float) -> np.ndarray:
     """(n, 4) the command [gait, v_x, v_y, omega_z] at control ticks 0 .. n-1."""
-    from dynaflow_drake.composition.station import command_segments
-    from dynaflow_drake.systems.command_source import command_at
-
     segments = command_segments(trial)
     return np.array([command_at(segments, k * dt) for k in range(n)])
 
 
 def _run_batched(trials: list[sc.Scenario], progress: bool) -> list[tuple[np.ndarray, dict]]:
-    from dynaflow_drake.montecarlo.batched import rollout_trials
-
     r = rollout_trials(trials, trials[0].description, progress)
     return [(r.states[b], {"survived": bool(r.survived[b]), "fall_time": r.fall_time[b]}) for b in range(len(trials))]
 
 
 def _run_drake(trial: sc.Scenario, planners: dict) -> tuple[np.ndarray, dict]:
     """One trial as a Drake diagram; `planners` keeps each checkpoint's planner once loaded."""
-    from dynaflow_drake.composition.station import build_diagram, load_scenario_planner
-    from dynaflow_drake.composition.runner import simulate, summarize
-
     config = trial.controller.planner
     key = (config.checkpoint, config.flow_steps)
     if key not in planners:

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import write_bytes_atomic
 from dynaflow_drake.robot.config import REPO_ROOT
 
 STAND_SCENARIO = REPO_ROOT / "scenarios" / "stand.yaml"
@@ -47,8 +48,8 @@ def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
     """The scenario of `dynaflow run`, checked as far as it can be before anything is built or started: schema
     and values, then every file it names (robot model, initial-state dataset, planner checkpoint manifest) and
     the hardware settings. Raises UserInputError naming the file and key."""
-    from dynaflow_drake.composition import scenario as sc
-    from dynaflow_drake.composition.station import initial_state
+    from dynaflow_drake.composition import scenario as sc  # pydrake: only for this command
+    from dynaflow_drake.composition.station import initial_state  # pydrake: only for this command
 
     scenario = sc.load_scenario(scenario_path, scenario_text=scenario_text, overrides=overrides)
     robot = scenario.robot
@@ -67,7 +68,7 @@ def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
 
 
 def _check_checkpoint(path: Path) -> None:
-    from dynaflow_drake.flow.checkpoint import read_manifest
+    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: only for this command
 
     try:
         read_manifest(path)
@@ -79,10 +80,10 @@ def run_scenario(scenario_path: Path, out: Path, overrides=(), scenario_text=Non
                  meshcat_host: str | None = None, meshcat_port: int | None = None, progress: bool = True) -> dict:
     """Load and check, build, simulate, write outputs; returns the summary. Nothing is written unless the run
     completes, and no viewer starts unless the checks pass."""
-    from dynaflow_drake.composition.scenario import dump_scenario
-    from dynaflow_drake.composition.station import build_diagram
-    from dynaflow_drake.composition import runner
-    from dynaflow_drake.systems.visualization import make_meshcat
+    from dynaflow_drake.composition.scenario import dump_scenario  # pydrake: only for this command
+    from dynaflow_drake.composition.station import build_diagram  # pydrake: only for this command
+    from dynaflow_drake.composition import runner  # pydrake: only for this command
+    from dynaflow_drake.systems.visualization import make_meshcat  # pydrake: only for this command
 
     scenario = load_runnable(scenario_path, overrides, scenario_text)
     meshcat = None
@@ -123,10 +124,9 @@ def _stand(args) -> int:
 
 
 def _diagram(args) -> int:
-    from dynaflow_drake.io import write_bytes_atomic
-    from dynaflow_drake.composition.scenario import load_scenario
-    from dynaflow_drake.composition.station import build_diagram
-    from dynaflow_drake.systems.diagrams import diagram_dot, render_svg
+    from dynaflow_drake.composition.scenario import load_scenario  # pydrake: only for this command
+    from dynaflow_drake.composition.station import build_diagram  # pydrake: only for this command
+    from dynaflow_drake.systems.diagrams import diagram_dot, render_svg  # pydrake: only for this command
 
     pictures = {}
     for path in args.scenarios:

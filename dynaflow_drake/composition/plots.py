@@ -7,6 +7,7 @@ import io
 import numpy as np
 from matplotlib.figure import Figure
 
+from dynaflow_drake.composition.runner import failure_limits
 from dynaflow_drake.physics.model import FOOT_GEOMS
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.low_level import LOW_STATE
@@ -14,8 +15,6 @@ from dynaflow_drake.robot.low_level import LOW_STATE
 
 def plot_run(built, result) -> bytes:
     """A 4-panel PNG of a run (contact = positive foot force in low_state)."""
-    from dynaflow_drake.composition.runner import failure_limits
-
     times, X = result.states()
     t_tick = result.logs["time"]
     height, _ = failure_limits(built)

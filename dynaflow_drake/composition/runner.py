@@ -11,6 +11,8 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from tqdm import tqdm
 
+from dynaflow_drake.hardware.report import hardware_summary
+from dynaflow_drake.hardware.station import hardware_simulator_config
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
 from dynaflow_drake.robot import failure
 from dynaflow_drake.robot import state as S
@@ -53,8 +55,6 @@ def simulate(built, duration: float | None = None, progress: bool = True, live: 
     sim = Simulator(built.diagram)
     sim.set_target_realtime_rate(scenario.target_realtime_rate)
     if not built.is_sim:
-        from dynaflow_drake.hardware.station import hardware_simulator_config
-
         ApplySimulatorConfig(hardware_simulator_config(scenario.robot), sim)
     recording = built.meshcat is not None
     if recording:
@@ -147,7 +147,6 @@ def summarize(built, result: RunResult) -> dict:
     if scenario.corridor is not None:
         summary["corridor"] = _corridor_summary(rel, scenario.corridor.length, scenario.corridor.width)
     if not built.is_sim:  # phases judged apart (survived: the walk) and the link's timing
-        from dynaflow_drake.hardware.report import hardware_summary
 
         summary.update(hardware_summary(built, result))
     return summary
@@ -179,7 +178,7 @@ def _corridor_summary(rel: np.ndarray, length: float, width: float) -> dict:
 
 def write_outputs(out: Path, built, result: RunResult, summary: dict, scenario_yaml: str) -> dict[str, Path]:
     """Write scenario.yaml, summary.json, log.npz, replay.html and plots.png (each atomically); return the paths."""
-    from dynaflow_drake.composition.plots import plot_run
+    from dynaflow_drake.composition.plots import plot_run  # matplotlib: only when plots are written
 
     out = Path(out)
     files = {"scenario": out / "scenario.yaml", "summary": out / "summary.json", "log": out / "log.npz"}

@@ -3,8 +3,9 @@
 A scenario file is one YAML mapping of `Scenario` fields. Variant fields are chosen by YAML tag:
 `robot: !MujocoGo1 {...}` (later `!Go1Hardware {...}`), `controller: !DynaFlow {...}` /
 `!OpenLoopChain {...}` / `!HoldPose {}`, `disturbances: [!Push {...}, !RandomPush {...}]`.
-Before Drake builds the objects, the raw YAML is checked against the schema here so that every
-mistake (unknown key, wrong type, unknown tag) is one line naming the file and the key path.
+Before Drake builds the objects, the raw YAML is checked against the schema (config_schema, the checker
+of every config file) so that every mistake (unknown key, wrong type, unknown tag) is one line naming
+the file and the key path.
 YAML is parsed with Drake's SafeLoader-based loader: no tag ever constructs a Python object.
 """
 
@@ -14,9 +15,11 @@ import typing
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_data, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_data, yaml_load_typed
 
 from dynaflow_drake import yaml_input
+from dynaflow_drake.config_schema import DRAKE, check, describe, fail, hints, strip_optional, union_options
+from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.hardware.config import Go1Hardware  # the `!Go1Hardware` robot is the hardware station's config
 from dynaflow_drake.robot import state as S
@@ -77,7 +80,7 @@ class DrakeGo1:
 
     def validate(self, key: str = "robot") -> None:
         """Raise UserInputError naming `key.field` for a plant setting out of range."""
-        from dynaflow_drake.systems.drake_go1 import check_settings
+        from dynaflow_drake.systems.drake_go1 import check_settings  # pydrake MultibodyPlant: only for a !DrakeGo1 robot
 
         check_settings(self, GO1, key)
 
@@ -386,12 +389,12 @@ def override_yaml(item: str, scenario: Scenario) -> str:
         if name not in fields:
             prefix = ".".join(parts[:depth]) or "scenario"
             raise UserInputError(f"--set {item}: {prefix} has no field {name!r} (expected one of {sorted(fields)})")
-        ftype = _hints(schema)[name]
+        ftype = hints(schema)[name]
         obj = getattr(obj, name)
         last = depth == len(parts) - 1
-        tag = f" !{type(obj).__name__}" if _union_options(ftype) and not last else ""
+        tag = f" !{type(obj).__name__}" if union_options(ftype) and not last else ""
         lines.append("  " * depth + f"{name}:{tag}" + (f" {value}" if last else ""))
-        schema = type(obj) if _union_options(ftype) else _strip_optional(ftype)
+        schema = type(obj) if union_options(ftype) else strip_optional(ftype)
         if obj is None and dc.is_dataclass(schema):  # an unset optional section, e.g. corridor
             obj = schema()
         if not last and not dc.is_dataclass(schema):
@@ -402,7 +405,7 @@ def override_yaml(item: str, scenario: Scenario) -> str:
 def _load_layer(text: str, source: str, defaults: Scenario, require_content: bool) -> Scenario:
     yaml_input.check_text(text, source)  # size, nesting, duplicate keys: before pydrake's loader sees the text
     try:
-        raw = yaml_load_data(text, private=True)  # root `_` keys (anchors) are skipped by _check
+        raw = yaml_load_data(text, private=True)  # root `_` keys (anchors) are skipped by check
     except yaml.YAMLError as e:
         hint = ""
         if "mapping node" in str(getattr(e, "problem", "")):  # Drake's loader reads every tag as a variant
@@ -413,128 +416,15 @@ def _load_layer(text: str, source: str, defaults: Scenario, require_content: boo
             raise UserInputError(f"{source}: expected a mapping of scenario fields, got an empty document")
         return defaults
     if not isinstance(raw, dict) or "_tag" in raw:
-        raise UserInputError(f"{source}: expected a mapping of scenario fields at the top level, got {_describe(raw)}")
+        raise UserInputError(f"{source}: expected a mapping of scenario fields at the top level, got {describe(raw)}")
     for key in raw:
         if not isinstance(key, str):  # pydrake's loader needs text keys at the root
-            _fail(source, repr(key), "expected a field name (YAML reads on, off, yes, no, ~ and numbers as values: quote them)")
-    _check(raw, Scenario, "", source)
+            fail(source, repr(key), "expected a field name (YAML reads on, off, yes, no, ~ and numbers as values: quote them)")
+    check(raw, Scenario, "", source, scalars=DRAKE)
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
     except (RuntimeError, ValueError, TypeError) as e:  # a case the schema check above did not foresee
         raise UserInputError(f"{source}: {str(e).splitlines()[0]}") from None
-
-
-# ------------------------------------------------------------------------------ schema checking
-
-
-def _hints(cls) -> dict:
-    return typing.get_type_hints(cls)
-
-
-def _union_options(t) -> tuple:
-    """The alternatives of a tagged variant type (a Union of dataclasses), else ()."""
-    if typing.get_origin(t) is typing.Union:
-        args = tuple(a for a in typing.get_args(t) if a is not type(None))
-        if len(args) > 1 or type(None) not in typing.get_args(t):
-            return args
-    return ()
-
-
-def _strip_optional(t):
-    if typing.get_origin(t) is typing.Union and type(None) in typing.get_args(t):
-        args = tuple(a for a in typing.get_args(t) if a is not type(None))
-        return args[0] if len(args) == 1 else typing.Union[args]
-    return t
-
-
-def _describe(v) -> str:
-    if isinstance(v, dict):
-        return f"a tagged mapping !{v['_tag'].lstrip('!')}" if "_tag" in v else "a mapping"
-    if isinstance(v, list):
-        return "a list"
-    return f"{v!r}"
-
-
-def _fail(source: str, path: str, msg: str):
-    raise UserInputError(f"{source}: {path or 'scenario'}: {msg}")
-
-
-def _check(v, t, path: str, source: str) -> None:
-    """Raise UserInputError naming `path` unless the raw YAML value v fits the schema type t."""
-    if typing.get_origin(t) is typing.Union and type(None) in typing.get_args(t):
-        if v is None:
-            return
-        t = _strip_optional(t)
-    options = _union_options(t)
-    if options:
-        tag = v.get("_tag") if isinstance(v, dict) else None
-        names = [o.__name__ for o in options]
-        if tag is None:
-            if not isinstance(v, dict):
-                _fail(source, path, f"expected one of !{', !'.join(names)} {{...}}, got {_describe(v)}")
-            chosen = options[0]
-        else:
-            matches = [o for o in options if o.__name__ == tag.lstrip("!")]
-            if not matches:
-                _fail(source, path, f"unknown tag {tag} (expected one of !{', !'.join(names)})")
-            chosen = matches[0]
-        _check({k: x for k, x in v.items() if k != "_tag"}, chosen, path, source)
-        return
-    if dc.is_dataclass(t):
-        if not isinstance(v, dict):
-            _fail(source, path, f"expected a mapping of {t.__name__} fields, got {_describe(v)}")
-        if "_tag" in v:
-            _fail(source, path, f"unexpected tag {v['_tag']} (this field is a plain {t.__name__} mapping)")
-        hints = _hints(t)
-        for key, x in v.items():
-            sub = f"{path}.{key}" if path else str(key)
-            if path == "" and str(key).startswith("_"):
-                continue  # root-level private keys hold YAML anchors (Drake's convention)
-            if key not in hints:
-                known = ", ".join(sorted(hints)) or "none"
-                _fail(source, sub, f"unknown key (expected one of: {known})")
-            _check(x, hints[key], sub, source)
-        return
-    origin = typing.get_origin(t)
-    if origin in (list, typing.List):
-        if not isinstance(v, list):
-            _fail(source, path, f"expected a list, got {_describe(v)}")
-        (item_type,) = typing.get_args(t)
-        for i, x in enumerate(v):
-            _check(x, item_type, f"{path}[{i}]", source)
-        return
-    if origin in (dict, typing.Dict, typing.Mapping):
-        if not isinstance(v, dict) or "_tag" in v:
-            _fail(source, path, f"expected a mapping, got {_describe(v)}")
-        _, value_type = typing.get_args(t)
-        for key, x in v.items():
-            _check(x, value_type, f"{path}.{key}", source)
-        return
-    _check_scalar(v, t, path, source)
-
-
-def _check_scalar(v, t, path: str, source: str) -> None:
-    ok = False
-    if t is bool:
-        ok = isinstance(v, bool) or v in ("true", "false")
-    elif t is int:
-        ok = (isinstance(v, int) and not isinstance(v, bool)) or (isinstance(v, float) and v.is_integer())
-        if isinstance(v, str):
-            ok = _parses(int, v)
-    elif t is float:
-        ok = (isinstance(v, (int, float)) and not isinstance(v, bool)) or (isinstance(v, str) and _parses(float, v))
-    elif t is str:
-        ok = isinstance(v, str)
-    if not ok:
-        _fail(source, path, f"expected {t.__name__}, got {_describe(v)}")
-
-
-def _parses(kind, text: str) -> bool:
-    try:
-        kind(text)
-    except ValueError:
-        return False
-    return True
 
 
 # --------------------------------------------------------------------------- semantic checks
@@ -584,7 +474,6 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
              f"{len(scenario.disturbances)} entries")
     _validate_controller(scenario.controller, need, cfg)
     need(len(scenario.commands) > 0, "commands", "at least one segment", [])
-    from dynaflow_drake.data.conditioning import GAITS
 
     last = -math.inf
     for i, seg in enumerate(scenario.commands):
@@ -732,7 +621,7 @@ _NOISE_CHANNELS = {"joint_position": 12, "joint_velocity": 12, "gyro": 3, "orien
 def parse_disturbance(raw, source: str, key: str):
     """One disturbance entry from raw YAML data (pydrake's yaml_load_data: a tag as `_tag`), schema- and
     value-checked like a scenario's entry; errors name `source` and `key`."""
-    _check(raw, Disturbance, key, source)
+    check(raw, Disturbance, key, source, scalars=DRAKE)
     entry = yaml_load_typed(schema=_DisturbanceEntry, data=_dump_entry(raw)).entry
 
     def need(cond: bool, k: str, expected: str, got) -> None:
@@ -749,16 +638,13 @@ class _DisturbanceEntry:
 
 
 def _dump_entry(raw) -> str:
-    from pydrake.common.yaml import yaml_dump
-
     return yaml_dump({"entry": raw})
 
 
 def with_value(entry, field: str, value: float):
     """A copy of a disturbance entry with one numeric field set to `value`: a number field to it, a range of a
     Random* entry to [value, value], a per-component list to [value]."""
-    hints = _hints(type(entry))
-    t = _strip_optional(hints[field])
+    t = strip_optional(hints(type(entry))[field])
     if typing.get_origin(t) in (list, typing.List):
         v = int(value) if typing.get_args(t)[0] is int else float(value)
         new = [v, v] if type(entry).__name__.startswith("Random") else [v]

@@ -22,6 +22,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.data.conditioning import gait_id
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.hardware.station import make_hardware_station
 from dynaflow_drake.physics.model import keyframe_state, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
@@ -30,6 +31,7 @@ from dynaflow_drake.systems import disturbances as dist
 from dynaflow_drake.systems.disturbances import WRENCH_SIZE, PushDisturbance, PushSpec, sample_push
 from dynaflow_drake.systems.logger import TickLogger
 from dynaflow_drake.robot.low_level import LOW_STATE_SIZE
+from dynaflow_drake.systems.drake_go1 import DrakeGo1Plant
 from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant
 from dynaflow_drake.systems.observer import StateObserver
 from dynaflow_drake.systems.open_loop import Chain, OpenLoopActionSource, chain_plans
@@ -68,7 +70,7 @@ def initial_state(robot, cfg: Go1Config) -> np.ndarray:
     init = getattr(robot, "initial_state", None)
     if init is None:
         return keyframe_state(cfg)
-    from dynaflow_drake.data.start_state import dataset_state
+    from dynaflow_drake.data.start_state import dataset_state  # matplotlib (data.mocap_diagnostics): only for a dataset initial_state
 
     path = sc.resolve_path(init.dataset, "robot.initial_state.dataset", "dataset")
     return dataset_state(path, init.trajectory, init.step, cfg, key="robot.initial_state")
@@ -83,8 +85,6 @@ def make_station(robot, cfg: Go1Config, seed: int = 0, x0: np.ndarray | None = N
         return _make_sim_station(robot, cfg, seed, keyframe_state(cfg) if x0 is None else x0, meshcat, publish_period,
                                  plant_params)
     if isinstance(robot, sc.Go1Hardware):
-        from dynaflow_drake.hardware.station import make_hardware_station
-
         return make_hardware_station(robot, cfg)
     raise UserInputError(f"robot: no station for !{type(robot).__name__}")
 
@@ -94,8 +94,6 @@ def _make_sim_station(robot, cfg: Go1Config, seed: int, x0: np.ndarray, meshcat:
     b = DiagramBuilder()
     model = None if plant_params is None else dist.apply_plant_params(load_model(cfg), plant_params)
     if isinstance(robot, sc.DrakeGo1):
-        from dynaflow_drake.systems.drake_go1 import DrakeGo1Plant
-
         plant = b.AddNamedSystem("go1_drake", DrakeGo1Plant(robot, cfg, x0, meshcat, publish_period, model=model))
     else:
         plant = b.AddNamedSystem("go1_mujoco", MujocoGo1Plant(cfg, initial_state=x0, model=model))
@@ -238,7 +236,7 @@ class _StructureOnlyPlanner:
 def load_scenario_planner(config: sc.PlannerConfig):
     """The DynaFlow planner named by a scenario's planner section, and its resolved checkpoint path."""
     path = sc.resolve_path(config.checkpoint, "controller.planner.checkpoint", "DynaFlow checkpoint")
-    from dynaflow_drake.flow.planner import load_planner
+    from dynaflow_drake.flow.planner import load_planner  # JAX/flax: only where a planner runs
 
     return load_planner(path, flow_steps=config.flow_steps, fixed_noise_seed=config.fixed_noise_seed), path
 

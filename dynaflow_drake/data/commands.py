@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import sys
+import time
 from pathlib import Path
+
+from dynaflow_drake.data.dataset import load_dataset
+from dynaflow_drake.data.generation_spec import PRESETS, GenerationSpec, make_spec, resolve_expert
+from dynaflow_drake.expert import get_expert
+from dynaflow_drake.robot.config import GO1
 
 
 def register(subparsers, bench) -> None:
-    from dynaflow_drake.data.generation_spec import PRESETS, GenerationSpec
-    from dynaflow_drake.robot.config import GO1
-
     d = GenerationSpec(trajectories=1)
     data = subparsers.add_parser("data", help="datasets: generate, inspect, convert").add_subparsers(dest="data_command", metavar="ACTION", required=True)
 
@@ -68,12 +72,7 @@ def register(subparsers, bench) -> None:
 
 
 def _generate(args) -> int:
-    import time
-
-    from dynaflow_drake.data.generate import generate
-    from dynaflow_drake.data.generation_spec import GenerationSpec, make_spec, resolve_expert
-    from dynaflow_drake.expert import get_expert
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.generate import generate  # JAX: only for this command
 
     d = GenerationSpec(trajectories=1)
     box = [b or (lo, hi) for b, lo, hi in zip((args.vx, args.vy, args.wz), d.command_low, d.command_high)]  # unset: the default
@@ -93,9 +92,7 @@ def _generate(args) -> int:
 
 
 def _info(args) -> int:
-    from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.info import dataset_info, format_info
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.info import dataset_info, format_info  # JAX: only for this command
 
     ds = load_dataset(args.path, GO1, check_model=not args.no_check_model)
     info = dataset_info(ds, GO1, replay=args.replay, horizon=args.horizon, progress=not args.json)
@@ -104,10 +101,7 @@ def _info(args) -> int:
 
 
 def _convert(args) -> int:
-    import sys
-
-    from dynaflow_drake.data.convert import convert_npz, source_controller
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.convert import convert_npz, source_controller  # yaml: only for this command
 
     ds = convert_npz(args.src, args.out, GO1, gait=args.gait, command=args.command, states_key=args.states_key,
                      actions_key=args.actions_key, source=args.source, controller=source_controller(args.controller, GO1),

@@ -26,6 +26,7 @@ import numpy as np
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.physics.model import model_hash
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
 
@@ -72,8 +73,6 @@ class Dataset:
 
 def make_meta(cfg: Go1Config, *, seed, source: str, expert: str, precision: str, created_at: str, **extra) -> dict:
     """Metadata with every required key filled from cfg (conventions, control_dt, model hash)."""
-    from dynaflow_drake.physics.model import model_hash
-
     return {"format_version": FORMAT_VERSION, "control_dt": cfg.control_dt, "conventions": cfg.to_dict(),
             "model_hash": model_hash(cfg), "seed": seed, "source": source, "expert": expert,
             "precision": precision, "created_at": created_at, **extra}
@@ -122,7 +121,6 @@ def check_meta(meta: dict, where: str, cfg: Go1Config = GO1, check_model: bool =
         k = diff[0]
         raise UserInputError(f"{where}: meta.conventions differ from the robot config in {diff}: "
                              f"{k} is {theirs.get(k)!r} in the data, {ours.get(k)!r} in the config (load with check_model=False to ignore)")
-    from dynaflow_drake.physics.model import model_hash
 
     ours_hash = model_hash(cfg)
     if meta["model_hash"] != ours_hash:

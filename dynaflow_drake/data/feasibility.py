@@ -18,6 +18,7 @@ import numpy as np
 from dynaflow_drake.batching import in_padded_batches
 from dynaflow_drake.data.dataset import Dataset
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
@@ -33,7 +34,7 @@ def one_step_errors(ds: Dataset, traj_idx, cfg: Go1Config, batch: int = 1024, pr
     actions = _require_actions(ds)
     idx = np.asarray(traj_idx)
     x, u, nxt = ds.states[idx, :-1], actions[idx, :-1], ds.states[idx, 1:]
-    from dynaflow_drake.physics.mjx_rollout import jitted_step
+    from dynaflow_drake.physics.mjx_rollout import jitted_step  # MJX: only for the float32 replay
 
     pred = in_padded_batches(jitted_step(cfg), (x.reshape(-1, S.STATE_DIM), u.reshape(-1, S.ACTION_DIM)), batch, progress, "replay 1-step")
     return pred.reshape(nxt.shape) - nxt
@@ -41,8 +42,6 @@ def one_step_errors(ds: Dataset, traj_idx, cfg: Go1Config, batch: int = 1024, pr
 
 def one_step_errors_f64(ds: Dataset, traj_idx, cfg: Go1Config) -> np.ndarray:
     """Per-dimension one-step residuals under MuJoCo C in float64 (same semantics as Φ), shape (n, T-1, 37)."""
-    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
-
     actions = _require_actions(ds)
     sim = MujocoRollout(cfg)
     idx = np.asarray(traj_idx)
@@ -53,7 +52,7 @@ def one_step_errors_f64(ds: Dataset, traj_idx, cfg: Go1Config) -> np.ndarray:
 
 def window_errors(ds: Dataset, traj_idx, cfg: Go1Config, horizon: int, batch: int = 256, progress: bool = False) -> np.ndarray:
     """Per-dimension residuals of open-loop H-step replays, shape (windows, H, 37)."""
-    from dynaflow_drake.physics.mjx_rollout import jitted_rollout
+    from dynaflow_drake.physics.mjx_rollout import jitted_rollout  # MJX: only for the float32 replay
 
     actions = _require_actions(ds)
     t0 = np.arange(0, ds.n_steps - horizon, horizon)

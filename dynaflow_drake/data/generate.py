@@ -28,6 +28,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from tqdm import tqdm
 
@@ -37,6 +38,7 @@ from dynaflow_drake.data.dataset import (FORMAT_VERSION, chunk_name, load_datase
 from dynaflow_drake.data.generation_spec import GenerationSpec
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic
+from dynaflow_drake.physics.mjx_rollout import get_physics
 from dynaflow_drake.physics.model import keyframe_state
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
@@ -120,8 +122,6 @@ def _piecewise(spec, ranges, rng, g, n, control_dt):
 @functools.lru_cache(maxsize=8)
 def rollout_function(expert, cfg: Go1Config):
     """jit((x0 (B,37), commands (B,S,3), gait (B,S), carry) -> (states (B,S,37), actions (B,S,12))) for this expert."""
-    from dynaflow_drake.physics.mjx_rollout import get_physics
-
     step = jax.vmap(get_physics(cfg, "float32").step)
 
     def run(x0, commands, gait, carry):
@@ -231,6 +231,4 @@ def _npz_generation(path: Path) -> dict | None:
 
 
 def _mujoco_version() -> str:
-    import mujoco
-
     return mujoco.__version__

@@ -6,10 +6,14 @@ can expose the same subcommands.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
 from dynaflow_drake.data.conditioning import GAITS
+from dynaflow_drake.data.dataset import load_dataset, save_dataset
+from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.robot.config import GO1
 
 
 def register(subparsers, bench) -> None:
@@ -36,11 +40,7 @@ def add_retarget_arguments(p) -> None:
 
 
 def run_retarget(args) -> int:
-    import dataclasses
-
-    from dynaflow_drake.data.dataset import save_dataset
-    from dynaflow_drake.data.retarget import RetargetConfig, retarget_file
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.retarget import RetargetConfig, retarget_file  # pydrake: only for this command
 
     rcfg = RetargetConfig()
     if args.scale is not None:
@@ -63,9 +63,7 @@ def add_poses_arguments(p) -> None:
 
 
 def run_poses(args) -> int:
-    from dynaflow_drake.data.dataset import save_dataset
-    from dynaflow_drake.data.mocap import pose_dataset
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.mocap import pose_dataset  # not at CLI startup: only for this command
 
     ds = pose_dataset(args.poses, GO1, args.gait)
     save_dataset(args.out, ds)
@@ -86,10 +84,8 @@ def add_info_arguments(p) -> None:
 
 
 def run_info(args) -> int:
-    from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.mocap_diagnostics import plot_diagnostics
-    from dynaflow_drake.eval.mocap import mocap_diagnostics
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.mocap_diagnostics import plot_diagnostics  # matplotlib: only for this command
+    from dynaflow_drake.eval.mocap import mocap_diagnostics  # JAX: only for this command
 
     ds = load_dataset(args.path, GO1, check_model=not args.no_check_model)
     solver = {k: v for k, v in (("iterations", args.sae_iterations), ("restarts", args.sae_restarts)) if v is not None}
@@ -129,10 +125,7 @@ def add_compare_arguments(p) -> None:
 
 
 def run_compare(args) -> int:
-    from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.mocap_compare import compare, plot_comparison
-    from dynaflow_drake.errors import UserInputError
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.mocap_compare import compare, plot_comparison  # matplotlib: only for this command
 
     labels = args.labels or [p.stem for p in args.paths]
     if len(labels) != len(args.paths) or len(set(labels)) != len(labels):
@@ -156,10 +149,7 @@ def add_replay_arguments(p) -> None:
 
 
 def run_replay(args) -> int:
-    from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.mocap_diagnostics import write_replay
-    from dynaflow_drake.errors import UserInputError
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.data.mocap_diagnostics import write_replay  # matplotlib: only for this command
 
     ds = load_dataset(args.path, GO1, check_model=not args.no_check_model)
     if not 0 <= args.trajectory < ds.n_trajectories:

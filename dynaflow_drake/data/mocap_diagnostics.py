@@ -120,10 +120,10 @@ def plot_diagnostics(ser: dict[str, np.ndarray], path, title: str = "") -> None:
 
 def replay_html(cfg: Go1Config, states: np.ndarray, dt: float | None = None, host: str = "localhost") -> str:
     """A self-contained meshcat HTML replay of the kinematic motion (the Drake Go1 model's geometry posed per frame)."""
-    from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams, Role
-    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.geometry import Meshcat, MeshcatParams, MeshcatVisualizer, MeshcatVisualizerParams, Role  # pydrake: only for the replay HTML
+    from pydrake.systems.framework import DiagramBuilder  # pydrake: only for the replay HTML
 
-    from dynaflow_drake.data.retarget import DrakeGo1, quiet_drake
+    from dynaflow_drake.data.retarget import DrakeGo1, quiet_drake  # pydrake: only for the replay HTML
 
     dt = cfg.control_dt if dt is None else dt
     builder = DiagramBuilder()

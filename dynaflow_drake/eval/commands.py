@@ -14,8 +14,15 @@ import inspect
 import time
 from pathlib import Path
 
+import numpy as np
+
+from dynaflow_drake.baselines import commands as baselines_commands
+from dynaflow_drake.data.dataset import dataset_hash, load_dataset
+from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.eval.methods import PHI_RULE, MethodSpec, methods_from_checkpoints, parse_method
+from dynaflow_drake.eval.methods import PHI_RULE, Context, MethodSpec, Sampler, methods_from_checkpoints, parse_method
+from dynaflow_drake.eval.tre import speed_bias, tre, tre_by_group
+from dynaflow_drake.machine import machine_info
 
 DATA_LABEL = "Data"
 CHECKPOINT_RULE = ("the EMA weights of the checkpoint each directory holds (its checkpoint.json 'step'; the trainer "
@@ -27,8 +34,7 @@ WINDOW_SOURCES = tuple(WINDOW_RULES)
 
 
 def register(subparsers, bench) -> None:
-    from dynaflow_drake.baselines import commands as baselines_commands
-    from dynaflow_drake.eval import tables
+    from dynaflow_drake.eval import tables  # import cycle: eval.tables builds on this module
 
     ev = subparsers.add_parser("evaluate", help="SAE/TRE benchmark of methods on held-out windows (results.json, box plot, tracking)")
     ev.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
@@ -123,7 +129,7 @@ def _table(results: dict) -> str:
 
 def _checkpoint_info(methods: dict[str, MethodSpec]) -> dict[str, dict]:
     """Per checkpoint (by its report name): path, method, step, hashes, split, training config."""
-    from dynaflow_drake.flow.checkpoint import read_manifest
+    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: only for this command
 
     info = {}
     for spec in methods.values():
@@ -162,12 +168,10 @@ def _check_consistent(info: dict[str, dict], data_hash: str, allow_dataset_misma
 
 def _draw_windows(dataset: Path, ds, train_config, n: int, seed: int, source: str) -> dict:
     """n windows (numpy) drawn uniformly with seed `seed` from the held-out trajectories of the checkpoints' split, or from all."""
-    import jax
-    import numpy as np
+    import jax  # JAX: only for this command
 
-    from dynaflow_drake.data.split import split_by_trajectory
-    from dynaflow_drake.flow import batches
-    from dynaflow_drake.flow.evaluation import held_out_windows
+    from dynaflow_drake.flow import batches  # JAX: only for this command
+    from dynaflow_drake.flow.evaluation import held_out_windows  # JAX: only for this command
 
     if source not in WINDOW_SOURCES:
         raise UserInputError(f"--windows: expected one of {list(WINDOW_SOURCES)}, got {source!r}")
@@ -184,9 +188,7 @@ def _draw_windows(dataset: Path, ds, train_config, n: int, seed: int, source: st
 def _sample_entries(methods: dict[str, MethodSpec], windows: dict, n: int, noise_seed: int, flow_steps: int,
                     id_model: Path | None, progress: bool):
     """label -> {"states", "actions" (None where the method has none), "checkpoint", "variant", "method"}; also the robot config."""
-    from tqdm import tqdm
-
-    from dynaflow_drake.eval.methods import Context, Sampler
+    from tqdm import tqdm  # tqdm: not at CLI startup
 
     ctx, entries, timings, cfg = Context(n, flow_steps, id_model), {}, {}, None
     for label, spec in tqdm(methods.items(), desc="sampling", unit="method", disable=not progress):
@@ -205,14 +207,10 @@ def evaluate(dataset: Path, methods: dict[str, MethodSpec], out: Path, n: int = 
              tracking: int = 4, allow_dataset_mismatch: bool = False, log_y: bool = False, progress: bool = True,
              id_model: Path | None = None) -> dict:
     """Run the benchmark of `methods` (label -> MethodSpec) and write the report into `out`; returns the results dict (also results.json)."""
-    import numpy as np
-    from tqdm import tqdm
+    from tqdm import tqdm  # tqdm: not at CLI startup
 
-    from dynaflow_drake.data.dataset import dataset_hash, load_dataset
-    from dynaflow_drake.eval import report, sae as sae_mod, tracking as trk
-    from dynaflow_drake.eval.tre import speed_bias, tre, tre_by_group
-    from dynaflow_drake.flow.config import TrainConfig
-    from dynaflow_drake.machine import machine_info
+    from dynaflow_drake.eval import report, sae as sae_mod, tracking as trk  # JAX: only for this command
+    from dynaflow_drake.flow.config import TrainConfig  # flax: only for this command
 
     noise_seed = seed if noise_seed is None else noise_seed
     for key, value, low in (("--n", n, 1), ("--flow-steps", flow_steps, 1), ("--sae-batch", sae_batch, 1), ("--tracking", tracking, 0)):

@@ -24,7 +24,9 @@ import numpy as np
 
 from dynaflow_drake.baselines.projection import EXTREMUM, RANDOM, SEED, project_plan, vertex_actions
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 
+# physics.backend.use_mujoco_c's rule, in words for results.json
 PHI_RULE = "DynaFlow states and SA-Rollout: Φ in MuJoCo C (float64) on a CPU, MJX (float32) on an accelerator, as the planner"
 GUIDANCE_SCALE, GUIDANCE_STEPS = 3e-5, 30  # docs/evaluation.md: the sweep they were chosen from
 
@@ -90,7 +92,7 @@ def parse_method(spec: str) -> tuple[str, MethodSpec]:
 
 def methods_from_checkpoints(checkpoints: dict[str, Path]) -> dict[str, MethodSpec]:
     """The entries of `--checkpoint NAME=PATH`: the checkpoint's own method; an 'sa' one gives NAME-State and NAME-Rollout."""
-    from dynaflow_drake.flow.checkpoint import read_manifest
+    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: not at CLI startup (the CLI imports this module)
 
     out = {}
     for name, path in checkpoints.items():
@@ -110,13 +112,11 @@ def check_checkpoint_method(spec: MethodSpec, label: str, method: str) -> None:
 
 
 def phi(cfg):
-    """Φ(x0 (B,37), U (B,H,12)) -> (B,H,37) numpy as the planner rolls DynaFlow out: MuJoCo C on a CPU, MJX on an accelerator."""
-    import jax
+    """Φ(x0 (B,37), U (B,H,12)) -> (B,H,37) numpy as the planner rolls DynaFlow out: MuJoCo C or MJX (use_mujoco_c)."""
+    from dynaflow_drake.physics.backend import use_mujoco_c  # JAX: not at CLI startup (the CLI imports this module)
+    from dynaflow_drake.physics.mjx_rollout import jitted_rollout  # JAX: not at CLI startup (the CLI imports this module)
 
-    from dynaflow_drake.physics.mjx_rollout import jitted_rollout
-    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
-
-    if jax.default_backend() == "cpu":
+    if use_mujoco_c():
         sim = MujocoRollout(cfg)
         return lambda x0, U: sim.rollout(np.asarray(x0, np.float64), np.asarray(U, np.float64))
     rollout = jitted_rollout(cfg, "float32", True)
@@ -131,7 +131,7 @@ class Context:
         self._planners, self._id = {}, None
 
     def planner(self, path: Path):
-        from dynaflow_drake.flow.planner import load_planner
+        from dynaflow_drake.flow.planner import load_planner  # JAX: not at CLI startup (the CLI imports this module)
 
         key = str(Path(path).resolve())
         if key not in self._planners:
@@ -146,7 +146,7 @@ class Context:
         return self._planners[key]
 
     def inverse_dynamics(self, label: str, cfg):
-        from dynaflow_drake.baselines.inverse_dynamics import check_same_robot, load_inverse_dynamics
+        from dynaflow_drake.baselines.inverse_dynamics import check_same_robot, load_inverse_dynamics  # flax: not at CLI startup (the CLI imports this module)
 
         if self.id_model_path is None:
             raise UserInputError(f"{label}: this method needs the inverse-dynamics model: pass --id-model (made by `dynaflow train-id`)")
@@ -174,7 +174,7 @@ class Sampler:
         if kind == "sa-rollout":
             self._phi = phi(self.cfg)
         elif kind in ("projection", "tracker"):
-            from dynaflow_drake.baselines.stepper import OneStep
+            from dynaflow_drake.baselines.stepper import OneStep  # JAX: not at CLI startup (the CLI imports this module)
 
             self._step = OneStep(self.cfg)
             if kind == "projection":
@@ -195,7 +195,7 @@ class Sampler:
         if kind == "projection":
             return project_plan(self._step, x0, states, self._vertices), None
         if kind == "tracker":
-            from dynaflow_drake.baselines.tracker import track_plan
+            from dynaflow_drake.baselines.tracker import track_plan  # JAX: not at CLI startup (the CLI imports this module)
 
             return track_plan(self._step, self.id_model, x0, states)
         return states, actions
@@ -219,13 +219,13 @@ class Sampler:
 
 def _compile_guidance(planner, checkpoint: Path, id_model, flow_steps: int):
     """(x0, c, key, scale, steps) -> guided states, numpy, with the planner's base x/y shift and initial noise."""
-    import jax
-    import jax.numpy as jnp
+    import jax  # JAX: not at CLI startup (the CLI imports this module)
+    import jax.numpy as jnp  # JAX: not at CLI startup (the CLI imports this module)
 
-    from dynaflow_drake.baselines.guidance import guided_sample
-    from dynaflow_drake.batching import one_blas_thread
-    from dynaflow_drake.flow.checkpoint import load_checkpoint
-    from dynaflow_drake.flow.sampler import initial_noise
+    from dynaflow_drake.baselines.guidance import guided_sample  # JAX: not at CLI startup (the CLI imports this module)
+    from dynaflow_drake.batching import one_blas_thread  # JAX: not at CLI startup (the CLI imports this module)
+    from dynaflow_drake.flow.checkpoint import load_checkpoint  # flax: not at CLI startup (the CLI imports this module)
+    from dynaflow_drake.flow.sampler import initial_noise  # JAX: not at CLI startup (the CLI imports this module)
 
     model, params = planner.model, jax.device_put(load_checkpoint(checkpoint).ema_params)
 

@@ -12,7 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from dynaflow_drake.eval.sae import solve_inverse_dynamics
 from dynaflow_drake.io import png_bytes, write_bytes_atomic, write_json_atomic
+from dynaflow_drake.physics.mjx_rollout import jitted_step
+from dynaflow_drake.robot import state as S
 
 QUARTILES = (25, 50, 75)
 SAE_COLOR, TRE_COLOR = "tab:red", "tab:blue"
@@ -36,10 +39,6 @@ def admissibility(cfg, x0, states, batch: int, **solver_kwargs) -> tuple[np.ndar
     {group: (n, H)}: the L2 norm of the same residual x_{i+1} - f(x_i, ID) restricted to each state group.
     All n*H transitions are solved together, in chunks of `batch`.
     """
-    from dynaflow_drake.eval.sae import solve_inverse_dynamics
-    from dynaflow_drake.physics.mjx_rollout import jitted_step
-    from dynaflow_drake.robot import state as S
-
     states = np.asarray(states)
     n, H = states.shape[:2]
     prev = np.concatenate([np.asarray(x0)[:, None], states[:, :-1]], axis=1).reshape(-1, S.STATE_DIM)
@@ -70,10 +69,10 @@ def box_plot(samples: dict[str, dict], path: Path, log_y: bool = False) -> None:
     samples: label -> {"sae": values, "tre": values or None}. Whiskers span 1.5 IQR; outliers are not
     drawn (the annotated mean includes them).
     """
-    import matplotlib
+    import matplotlib  # matplotlib: only when the figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when the figure is drawn
 
     labels = list(samples)
     x = np.arange(len(labels))

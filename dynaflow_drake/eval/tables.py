@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from dynaflow_drake.eval.commands import add_protocol_arguments, run_from_args
 from dynaflow_drake.eval.methods import GUIDANCE_SCALE, GUIDANCE_STEPS, MethodSpec
 from dynaflow_drake.io import write_bytes_atomic
 
@@ -29,8 +30,6 @@ TABLES = {
 
 
 def register(subparsers) -> None:
-    from dynaflow_drake.eval.commands import add_protocol_arguments
-
     table = subparsers.add_parser("table", help="the paper's comparison tables: sim-rollouts or mocap (one command each)")
     which = table.add_subparsers(dest="table", metavar="TABLE", required=True)
     for name, (title, rows, windows) in TABLES.items():
@@ -66,8 +65,6 @@ def markdown(results: dict, title: str) -> str:
 
 
 def _table(args) -> int:
-    from dynaflow_drake.eval.commands import run_from_args
-
     title, rows, _ = TABLES[args.table]
     checkpoints = {option: getattr(args, option) for option in {r[2] for r in rows}}
     guidance = {"scale": args.guidance_scale, "steps": args.guidance_steps}

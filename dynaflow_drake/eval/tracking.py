@@ -12,6 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.eval.report import save_figure
 from dynaflow_drake.eval.sae import solve_inverse_dynamics
 from dynaflow_drake.physics.mjx_rollout import jitted_step
 from dynaflow_drake.robot import state as S
@@ -58,12 +59,10 @@ def tracking_plot(cfg: Go1Config, x0: dict, tracked: dict, path) -> None:
 
     x0: label -> (K, 37) start states; tracked: label -> track() result.
     """
-    import matplotlib
+    import matplotlib  # matplotlib: only when the figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from dynaflow_drake.eval.report import save_figure
+    import matplotlib.pyplot as plt  # matplotlib: only when the figure is drawn
 
     labels = list(tracked)
     fig, axes = plt.subplots(2, len(labels), figsize=(3.2 * len(labels), 5.0), sharex=True, sharey="row", squeeze=False)

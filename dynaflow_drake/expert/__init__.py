@@ -13,7 +13,7 @@ def get_expert(spec: str, cfg: Go1Config):
     if spec == "scripted":
         return _scripted(cfg)
     try:
-        from dynaflow_drake.expert.policy import load_expert
+        from dynaflow_drake.expert.policy import load_expert  # JAX: only when that expert is asked for (the CLI imports this package)
     except ModuleNotFoundError as e:
         if e.name != "dynaflow_drake.expert.policy":
             raise
@@ -23,6 +23,6 @@ def get_expert(spec: str, cfg: Go1Config):
 
 @functools.lru_cache(maxsize=4)
 def _scripted(cfg: Go1Config):
-    from dynaflow_drake.expert.scripted import ScriptedExpert
+    from dynaflow_drake.expert.scripted import ScriptedExpert  # JAX: only when that expert is asked for (the CLI imports this package)
 
     return ScriptedExpert(cfg)

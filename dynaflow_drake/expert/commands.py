@@ -9,7 +9,9 @@ import sys
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.robot.config import REPO_ROOT
+from dynaflow_drake.expert import get_expert
+from dynaflow_drake.io import write_json_atomic
+from dynaflow_drake.robot.config import GO1, REPO_ROOT
 
 SHIPPED_POLICY = REPO_ROOT / "models" / "expert" / "expert_policy.npz"
 
@@ -38,8 +40,7 @@ def register(subparsers, bench) -> None:
 
 
 def _train(args) -> int:
-    from dynaflow_drake.expert.ppo import preset, train
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.expert.ppo import preset, train  # JAX: only for this command
 
     ppo = preset(args.config)
     if args.timesteps is not None:
@@ -58,10 +59,7 @@ def _train(args) -> int:
 
 
 def _eval(args) -> int:
-    from dynaflow_drake.expert import get_expert
-    from dynaflow_drake.expert.evaluate import EvalConfig, evaluate, format_report
-    from dynaflow_drake.io import write_json_atomic
-    from dynaflow_drake.robot.config import GO1
+    from dynaflow_drake.expert.evaluate import EvalConfig, evaluate, format_report  # JAX: only for this command
 
     expert = get_expert(args.expert, GO1)
     ec = EvalConfig(episodes_per_gait=args.episodes, seed=args.seed)

@@ -12,12 +12,17 @@ import functools
 import time
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.expert import observations as O
 from dynaflow_drake.expert.policy import ACTIVATIONS, POLICY_FILE, PolicyWeights, save_policy
 from dynaflow_drake.io import png_bytes, write_bytes_atomic, write_json_atomic
+from dynaflow_drake.machine import machine_info
+from dynaflow_drake.physics.model import model_hash
 from dynaflow_drake.robot.config import Go1Config
 
 CURVE_JSON = "training_curve.json"
@@ -86,10 +91,10 @@ def _policy_weights(params, meta: dict) -> PolicyWeights:
 
 
 def _plot_curve(path: Path, curve: list[dict]) -> None:
-    import matplotlib
+    import matplotlib  # matplotlib: only when the curve is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when the curve is drawn
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
     steps = [c["steps"] for c in curve]
@@ -108,10 +113,6 @@ def _plot_curve(path: Path, curve: list[dict]) -> None:
 def _install_jax_compat() -> None:
     """brax 0.14 calls jax.device_put_replicated, removed in jax 0.10 (google/brax#671): provide the
     drop-in replacement from JAX's pmap migration guide when it is missing."""
-    import jax
-    import jax.numpy as jnp
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
     if hasattr(jax, "device_put_replicated"):
         return
 
@@ -129,13 +130,10 @@ class _Budget(Exception):
 def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.ExpertSpec = O.ExpertSpec(),
           env_cfg=None, log=print) -> dict:
     """Train with brax PPO; write the policy file and training curve to out; return a summary dict."""
-    import jax
-    from brax.training.agents.ppo import networks as ppo_networks
-    from brax.training.agents.ppo import train as ppo_train
+    from brax.training.agents.ppo import networks as ppo_networks  # brax: the optional `expert` extra
+    from brax.training.agents.ppo import train as ppo_train  # brax: the optional `expert` extra
 
-    from dynaflow_drake.expert.env import EnvConfig, Go1GaitEnv, wrap_for_training
-    from dynaflow_drake.machine import machine_info
-    from dynaflow_drake.physics.model import model_hash
+    from dynaflow_drake.expert.env import EnvConfig, Go1GaitEnv, wrap_for_training  # brax: the optional `expert` extra
 
     if ppo.activation not in ACTIVATIONS:
         raise UserInputError(f"PPOConfig.activation: expected one of {sorted(ACTIVATIONS)}, got {ppo.activation!r}")

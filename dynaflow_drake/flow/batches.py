@@ -13,14 +13,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from dynaflow_drake.data.conditioning import conditioning
+from dynaflow_drake.errors import UserInputError
 
 
 def device_arrays(ds, traj_idx, horizon: int) -> dict:
     """The arrays of the chosen trajectories on device; windows need T > horizon."""
     T = ds.states.shape[1]
     if T <= horizon:
-        from dynaflow_drake.errors import UserInputError
-
         raise UserInputError(f"dataset: trajectories have {T} steps, need more than the horizon {horizon}")
     idx = np.asarray(traj_idx)
     arrays = {

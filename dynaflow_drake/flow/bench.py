@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import time
 import types
@@ -10,17 +11,22 @@ import types
 import jax
 import numpy as np
 
+from dynaflow_drake.data.conditioning import COND_DIM
+from dynaflow_drake.flow import batches
+from dynaflow_drake.flow.config import TrainConfig
+from dynaflow_drake.flow.dit import count_params
+from dynaflow_drake.flow.planner import load_planner
+from dynaflow_drake.flow.train import Trainer, peak_device_bytes
 from dynaflow_drake.machine import machine_info
+from dynaflow_drake.physics.model import keyframe_state
+from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
+from dynaflow_drake.robot.config import GO1
 
 PAPER_WINDOWS = 25_000 * 1024  # the paper's training budget: 25k steps at batch 1024
 
 
 def _synthetic_arrays(cfg, n: int = 8, T: int = 64) -> dict:
     """Trajectories of smoothed random actions from the home pose (only for timing)."""
-    from dynaflow_drake.flow import batches
-    from dynaflow_drake.physics.model import keyframe_state
-    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
-
     rng = np.random.default_rng(0)
     home = keyframe_state(cfg)
     U = np.clip(np.cumsum(rng.normal(0, 0.1, (n, T, 12)), axis=1), -1, 1)
@@ -34,13 +40,6 @@ def _synthetic_arrays(cfg, n: int = 8, T: int = 64) -> dict:
 def bench_train(config_spec: str, method: str, batch_size: int | None, steps: int, lock: str | None = None) -> dict:
     """Step time, windows/s, compile time and peak device memory of the compiled training step on all local devices,
     and the minutes the paper's 25.6 M windows would take at that rate (compile included); batch_size None: the config's."""
-    import dataclasses
-
-    from dynaflow_drake.flow.config import TrainConfig
-    from dynaflow_drake.flow.dit import count_params
-    from dynaflow_drake.flow.train import Trainer, peak_device_bytes
-    from dynaflow_drake.robot.config import GO1
-
     config = TrainConfig.load(config_spec)
     config = dataclasses.replace(config, method=method, batch_size=batch_size or config.batch_size)
     trainer = Trainer.create(config, _synthetic_arrays(GO1))
@@ -82,10 +81,6 @@ def _exclusive(lock: str | None):
 
 def bench_plan(checkpoint, flow_steps: int, repeats: int) -> dict:
     """Latency of one replan (plan() of a batch-1 planner, numpy in/out), p50/p95."""
-    from dynaflow_drake.data.conditioning import COND_DIM
-    from dynaflow_drake.flow.planner import load_planner
-    from dynaflow_drake.physics.model import keyframe_state
-
     t = time.perf_counter()
     planner = load_planner(checkpoint, flow_steps=flow_steps)
     build_s = time.perf_counter() - t

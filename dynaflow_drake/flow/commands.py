@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -47,13 +48,11 @@ def register(subparsers, bench) -> None:
 
 
 def _train(args) -> int:
-    import dataclasses
-
-    from dynaflow_drake.flow.config import TrainConfig
-    from dynaflow_drake.flow.train import NonFiniteError, train
+    from dynaflow_drake.flow.config import TrainConfig  # flax: only for this command
+    from dynaflow_drake.flow.train import NonFiniteError, train  # JAX: only for this command
 
     if args.distributed:
-        import jax
+        import jax  # JAX: only for this command
 
         jax.distributed.initialize()
     config = TrainConfig.load(args.config)
@@ -71,7 +70,7 @@ def _train(args) -> int:
 
 
 def _sample(args) -> int:
-    from dynaflow_drake.flow.evaluation import sample_held_out
+    from dynaflow_drake.flow.evaluation import sample_held_out  # JAX: only for this command
 
     summary = sample_held_out(args.checkpoint, args.dataset, args.n, args.flow_steps, args.seed, args.out)
     print(json.dumps(summary))
@@ -79,14 +78,14 @@ def _sample(args) -> int:
 
 
 def _bench_train(args) -> int:
-    from dynaflow_drake.flow.bench import bench_train
+    from dynaflow_drake.flow.bench import bench_train  # JAX: only for this command
 
     print(json.dumps(bench_train(args.config, args.method, args.batch_size, args.steps, args.lock)))
     return 0
 
 
 def _bench_plan(args) -> int:
-    from dynaflow_drake.flow.bench import bench_plan
+    from dynaflow_drake.flow.bench import bench_plan  # JAX: only for this command
 
     print(json.dumps(bench_plan(args.checkpoint, args.flow_steps, args.repeats)))
     return 0

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import typing
 from pathlib import Path
 
+import numpy as np
+
 from dynaflow_drake import yaml_input
+from dynaflow_drake.config_schema import PLAIN, check_fields
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.flow.config_check import check_config_mapping
 from dynaflow_drake.flow.dit import DiTConfig
 from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.robot import state as S
@@ -30,8 +33,8 @@ class TrainConfig:
     seed: int = 0
     held_out_fraction: float = 0.1
     warmup_steps: int = 0  # linear learning-rate warm-up from 0
-    state_weights: dict = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
-    time_weights: tuple = ()  # empty: uniform over the horizon
+    state_weights: typing.Dict[str, float] = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
+    time_weights: typing.Tuple[float, ...] = ()  # empty: uniform over the horizon
     flow_time_power: float = 1.0  # t = u ** p, u ~ U(0, 1): p > 1 puts more training at t near 0 (1-step sampling)
     state_std_floor: float = 0.01  # the state normalizer's minimum std (raw units)
     command_error_input: bool = False  # also feed the network (command − body velocity), normalized
@@ -69,21 +72,21 @@ class TrainConfig:
         unknown = sorted(set(d) - fields)
         if unknown:
             raise UserInputError(f"{source}: unknown keys {unknown}; expected a subset of {sorted(fields)}")
-        model = d.pop("model", {})
-        if isinstance(model, str):
-            model = DiTConfig.preset(model)
-        elif isinstance(model, dict):
-            model_fields = {f.name for f in dataclasses.fields(DiTConfig)}
-            if set(model) - model_fields:
-                raise UserInputError(f"{source}: model: unknown keys {sorted(set(model) - model_fields)}")
-            model = DiTConfig(**model)
         if "state_weights" in d:
             d["state_weights"] = {**{g: 1.0 for g in S.GROUPS}, **d["state_weights"]}
         if "time_weights" in d:
             d["time_weights"] = tuple(d["time_weights"])
-        try:
+        try:  # the value checks (here, DiTConfig.preset, __post_init__) name the key, we the source
+            model = d.pop("model", {})
+            if isinstance(model, str):
+                model = DiTConfig.preset(model)
+            elif isinstance(model, dict):
+                model_fields = {f.name for f in dataclasses.fields(DiTConfig)}
+                if set(model) - model_fields:
+                    raise UserInputError(f"model: unknown keys {sorted(set(model) - model_fields)}")
+                model = DiTConfig(**model)
             return cls(model=model, **d)
-        except TypeError as e:
+        except (TypeError, UserInputError) as e:
             raise UserInputError(f"{source}: {e}") from None
 
     @classmethod
@@ -104,7 +107,9 @@ class TrainConfig:
         d = yaml_input.load(yaml_input.read_text(path, "training config"), str(path)) or {}
         if not isinstance(d, dict):
             raise UserInputError(f"{path}: expected a mapping of config keys, got {type(d).__name__}")
-        check_config_mapping(d, cls, str(path))
+        # a file may also name a preset to start from, and the model by its preset name; unknown keys: from_dict's
+        file_types = {**typing.get_type_hints(cls), "preset": str, "model": typing.Union[str, DiTConfig]}
+        check_fields(d, file_types, str(path), scalars=PLAIN)
         base = presets.get(d.pop("preset", "default"), None)
         if base is None:
             raise UserInputError(f"{path}: preset: expected one of {sorted(presets)}")
@@ -112,8 +117,6 @@ class TrainConfig:
 
     def weights(self):
         """The loss mask W (H, flow_dim): state-group weights x time weights (actions weighted 1 for sa)."""
-        import numpy as np
-
         per_dim = np.ones(S.STATE_DIM)
         for groups in (S.GROUPS, S.SUBGROUPS):  # coarse groups first, so a subgroup's weight wins
             for group, w in self.state_weights.items():

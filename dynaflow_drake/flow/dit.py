@@ -10,6 +10,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from dynaflow_drake.errors import UserInputError
+
 
 @dataclasses.dataclass(frozen=True)
 class DiTConfig:
@@ -27,8 +29,6 @@ class DiTConfig:
         """'default' (~10.3 M parameters with DynaFlow's dims) or 'small' (CPU tests and CPU-only users)."""
         presets = {"default": cls(), "small": cls(d_model=96, num_heads=4, depth=3, cond_hidden=128, time_freqs=64)}
         if name not in presets:
-            from dynaflow_drake.errors import UserInputError
-
             raise UserInputError(f"model preset: expected one of {sorted(presets)}, got {name!r}")
         return presets[name]
 

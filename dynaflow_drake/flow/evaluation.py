@@ -8,15 +8,15 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from dynaflow_drake.data.dataset import load_dataset
+from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.flow import batches
+from dynaflow_drake.flow.planner import load_planner
 from dynaflow_drake.io import write_bytes_atomic
 
 
 def held_out_windows(dataset_path: Path, train_config, n: int, seed: int) -> dict:
     """n random held-out windows (numpy), from the split the checkpoint was trained with."""
-    from dynaflow_drake.data.dataset import load_dataset
-    from dynaflow_drake.data.split import split_by_trajectory
-
     ds = load_dataset(dataset_path)
     _, held_idx = split_by_trajectory(ds, train_config.held_out_fraction, train_config.seed)
     arrays = batches.device_arrays(ds, held_idx, train_config.horizon)
@@ -26,8 +26,6 @@ def held_out_windows(dataset_path: Path, train_config, n: int, seed: int) -> dic
 
 def sample_held_out(checkpoint: Path, dataset_path: Path, n: int, flow_steps: int, seed: int, out: Path) -> dict:
     """Sample n plans (fixed noise seed) from held-out x0/c; write an .npz; return TRE statistics."""
-    from dynaflow_drake.flow.planner import load_planner
-
     planner = load_planner(checkpoint, flow_steps=flow_steps, fixed_noise_seed=seed, batch=n)
     w = held_out_windows(dataset_path, planner.model.train_config, n, seed)
     states, actions = planner.plan_batch(w["x0"], w["cond"])

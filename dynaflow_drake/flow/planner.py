@@ -1,9 +1,9 @@
 """The planner API for the Drake layer: plan(x0, c, key) -> (states, actions), numpy in and out.
 
 Built from a checkpoint alone, compiled (and warmed up) at construction. Base x/y are shifted
-so x0 sits at the origin (as in training) and shifted back in the returned states. On a CPU the
-final rollout of DynaFlow's actions runs in MuJoCo C (Φ's C implementation, ~1 ms instead of
-~3 ms of MJX); on an accelerator it stays in MJX.
+so x0 sits at the origin (as in training) and shifted back in the returned states. The final
+rollout of DynaFlow's actions runs in MuJoCo C on a CPU and in MJX on an accelerator
+(physics.backend.use_mujoco_c says why).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.model import FlowModel
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.sampler import initial_noise, sample
+from dynaflow_drake.physics.backend import use_mujoco_c
 from dynaflow_drake.physics.model import keyframe_state, model_hash
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
@@ -70,8 +71,7 @@ class FlowPlanner:
         self._fixed = None if fixed_noise_seed is None else initial_noise(self.model, jax.random.PRNGKey(fixed_noise_seed), batch)
         self._key = jax.random.PRNGKey(0)
         model = self.model
-        use_c = jax.default_backend() == "cpu" if c_rollout is None else c_rollout
-        self._c_rollout = MujocoRollout(self.cfg) if use_c and self.method == "dynaflow" else None
+        self._c_rollout = MujocoRollout(self.cfg) if use_mujoco_c(c_rollout) and self.method == "dynaflow" else None
         final = self._c_rollout is None
         self._sample = jax.jit(lambda params, x0, c, z0: sample(model, params, x0, c, z0, flow_steps, final_rollout=final))
         home = keyframe_state(self.cfg)
@@ -112,5 +112,5 @@ class FlowPlanner:
 
 def load_planner(checkpoint_path, flow_steps: int = 1, fixed_noise_seed: int | None = None, batch: int = 1,
                  c_rollout: bool | None = None) -> FlowPlanner:
-    """A compiled planner from a checkpoint directory (c_rollout: final rollout in MuJoCo C; default on CPU)."""
+    """A compiled planner from a checkpoint directory (c_rollout: final rollout in MuJoCo C; None: use_mujoco_c's rule)."""
     return FlowPlanner(load_checkpoint(Path(checkpoint_path)), flow_steps, fixed_noise_seed, batch, c_rollout)

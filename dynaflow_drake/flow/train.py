@@ -21,6 +21,8 @@ import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from tqdm import tqdm
 
+from dynaflow_drake.data.dataset import dataset_hash, load_dataset
+from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.checkpoint import MANIFEST, load_checkpoint, read_manifest, save_checkpoint
@@ -175,9 +177,6 @@ def _put(tree, sharding):
 
 
 def _load_training_data(dataset_path: Path, config: TrainConfig):
-    from dynaflow_drake.data.dataset import dataset_hash, load_dataset
-    from dynaflow_drake.data.split import split_by_trajectory
-
     ds = load_dataset(dataset_path)
     if config.method == "sa" and ds.actions is None:
         raise UserInputError(f"{dataset_path}: method 'sa' needs actions, the dataset is state-only")
@@ -300,10 +299,10 @@ def plot_loss(rows: list[dict], path: Path) -> None:
     """Loss curve PNG (log scale)."""
     if not rows:
         return
-    import matplotlib
+    import matplotlib  # matplotlib: only when the curve is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when the curve is drawn
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
     ax.plot([r["step"] for r in rows], [r["loss"] for r in rows])

@@ -24,6 +24,7 @@ from tqdm import tqdm
 from dynaflow_drake.hardware import codec
 from dynaflow_drake.hardware.config import GainPhase, Go1Hardware, WalkPhase
 from dynaflow_drake.hardware.crc import unitree_crc32
+from dynaflow_drake.hardware.link_process import ProcessLink
 from dynaflow_drake.hardware.udp import REJECT_REASONS, Go1Link, parse_state_packet
 from dynaflow_drake.robot.config import GO1
 
@@ -210,8 +211,6 @@ def bench_watchdog(trials: int) -> dict:
 def bench_busy_main_thread() -> dict:
     """Link cycle timing while the main thread runs pure Python: a thread link at the default and at our GIL
     switch interval, and the process link."""
-    from dynaflow_drake.hardware.link_process import ProcessLink
-
     out = {}
     default = sys.getswitchinterval()
     for label, interval, kind in (("thread_switch_interval_5ms", 0.005, Go1Link),
@@ -261,11 +260,11 @@ def stop_emulator(proc: subprocess.Popen, stats_path: Path) -> dict:
 
 def bench_emulator(seconds: float) -> dict:
     """`dynaflow emulate` in a subprocess driven by the hardware station (zero actions: stand) in real time."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator  # pydrake: only for the emulator bench
+    from pydrake.systems.framework import DiagramBuilder  # pydrake: only for the emulator bench
+    from pydrake.systems.primitives import ConstantVectorSource  # pydrake: only for the emulator bench
 
-    from dynaflow_drake.hardware.station import hardware_simulator_config, make_hardware_station
+    from dynaflow_drake.hardware.station import hardware_simulator_config, make_hardware_station  # pydrake: only for the emulator bench
 
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = Path(tmp) / "emulator.json"

@@ -8,11 +8,12 @@ import sys
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.hardware.emulator import Emulator, EmulatorConfig
+from dynaflow_drake.hardware.timing import request_realtime
+from dynaflow_drake.io import write_json_atomic
 
 
 def register(subparsers, bench) -> None:
-    from dynaflow_drake.hardware.emulator import EmulatorConfig
-
     d = EmulatorConfig()
     emulate = subparsers.add_parser("emulate", help="run a MuJoCo Go1 that speaks the Go1 LOWLEVEL UDP protocol (loopback by default)")
     emulate.add_argument("--host", default=d.host, help=f"address to bind (default {d.host})")
@@ -40,10 +41,6 @@ def register(subparsers, bench) -> None:
 
 
 def _emulate(args) -> int:
-    from dynaflow_drake.hardware.emulator import Emulator, EmulatorConfig
-    from dynaflow_drake.hardware.timing import request_realtime
-    from dynaflow_drake.io import write_json_atomic
-
     if not (args.rate_hz > 0 and args.seconds >= 0 and args.stop_kd >= 0 and args.foot_force_scale > 0 and 0 <= args.port <= 65535
             and 0 <= args.realtime_priority <= 99):
         raise UserInputError("dynaflow emulate: expected --rate-hz > 0, --seconds >= 0, --stop-kd >= 0, --foot-force-scale > 0, "
@@ -74,8 +71,8 @@ def _interrupt(signum, frame):
 
 
 def _bench(args) -> int:
-    from dynaflow_drake.hardware.bench import run
-    from dynaflow_drake.hardware.load_test import bench_load
+    from dynaflow_drake.hardware.bench import run  # not at CLI startup: only for this command
+    from dynaflow_drake.hardware.load_test import bench_load  # not at CLI startup: only for this command
 
     if args.packets < 1 or args.watchdog_trials < 1 or args.emulator_seconds <= 0 or args.seconds <= 0 or (args.load or 0) < 0:
         raise UserInputError("dynaflow bench hardware: expected --packets >= 1, --watchdog-trials >= 1, --emulator-seconds > 0, "
@@ -85,8 +82,6 @@ def _bench(args) -> int:
     else:
         figures = run(args.packets, args.watchdog_trials, args.emulator_seconds)
     if args.out:
-        from dynaflow_drake.io import write_json_atomic
-
         write_json_atomic(args.out, figures)
     print(json.dumps(figures, indent=2), file=sys.stdout)
     return 0

@@ -102,9 +102,9 @@ def _cpu_s() -> float:
 
 def bench_load(hogs: int, seconds: float, link: str = "process", scenario: Path = TROT_SCENARIO) -> dict:
     """See the module docstring."""
-    from dynaflow_drake.composition.station import build_diagram
-    from dynaflow_drake.composition import runner
-    from dynaflow_drake.composition.commands import load_runnable
+    from dynaflow_drake.composition.station import build_diagram  # pydrake: the witness subprocess imports this module
+    from dynaflow_drake.composition import runner  # pydrake: the witness subprocess imports this module
+    from dynaflow_drake.composition.commands import load_runnable  # pydrake: the witness subprocess imports this module
 
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = Path(tmp) / "emulator.json"

@@ -25,6 +25,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+from tqdm import tqdm
 
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.control.receding_horizon import RecedingHorizon
@@ -43,6 +44,10 @@ from dynaflow_drake.systems.command_source import command_at
 from dynaflow_drake.systems.disturbances import PushDisturbance
 from dynaflow_drake.systems.planner_system import plan_key
 from dynaflow_drake.composition.runner import PROGRESS_STEPS
+from dynaflow_drake.flow.checkpoint import load_checkpoint
+from dynaflow_drake.flow.planner import check_planner_robot, model_from_checkpoint
+from dynaflow_drake.flow.sampler import initial_noise, sample
+from dynaflow_drake.physics.mjx_import import mjx
 
 BACKEND = "batched"
 
@@ -77,10 +82,6 @@ def flow_sampler(checkpoint: str, flow_steps: int, cfg: Go1Config):
 
     The checkpoint's flow model sampled as FlowPlanner.plan_batch does (x0's base xy at the origin, float32),
     trial b's noise initial_noise(PRNGKey(keys[b]), 1): the per-trial planner's noise for the same key."""
-    from dynaflow_drake.flow.checkpoint import load_checkpoint
-    from dynaflow_drake.flow.planner import check_planner_robot, model_from_checkpoint
-    from dynaflow_drake.flow.sampler import initial_noise, sample
-
     ckpt = load_checkpoint(Path(checkpoint))
     model = model_from_checkpoint(ckpt)
     check_planner_robot(model.robot, model.horizon, cfg, checkpoint)
@@ -128,8 +129,6 @@ def _leaf_value(m, path: str) -> np.ndarray:
 def _varying_leaves(cfg: Go1Config) -> tuple[tuple[int, str], ...]:
     """(leaf index, key path) of the mjx.Model leaves that apply_plant_params changes, found by making every
     change once; each leaf must equal the edited MuJoCo model's field of that name (checked here)."""
-    from dynaflow_drake.physics.mjx_import import mjx
-
     edited = dist.apply_plant_params(load_model(cfg), _PROBE)
     base = jax.tree_util.tree_flatten_with_path(get_physics(cfg).model)[0]
     put = jax.tree_util.tree_leaves(mjx.put_model(edited, impl="jax"))
@@ -195,8 +194,6 @@ def rollout_trials(trials: list[sc.Scenario], desc: str = "trials", progress: bo
 
     Controller !DynaFlow (its planner checkpoint and settings) or !HoldPose; each trial's planner noise keys
     come from its random_seed."""
-    from tqdm import tqdm
-
     scenario = trials[0]
     check_scenario(scenario)
     cfg, ctrl = sc.robot_config(scenario), scenario.controller

@@ -33,7 +33,7 @@ def register(subparsers, bench) -> None:
 
 
 def _cmd(args) -> int:
-    from dynaflow_drake.montecarlo.run import run_montecarlo
+    from dynaflow_drake.montecarlo.run import run_montecarlo  # pydrake: only for this command
 
     for name in ("trials", "workers", "chunk"):
         value = getattr(args, name)

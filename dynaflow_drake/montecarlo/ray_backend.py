@@ -14,7 +14,11 @@ import logging
 import os
 from pathlib import Path
 
+from tqdm import tqdm
+
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import write_bytes_atomic
 from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, drake_trial, folder_digest, key_of,
                                               read_results, trial_key, worker_env)
 
@@ -26,7 +30,7 @@ _WORKER: dict = {"scenarios": {}, "planners": {}, "checkpoints": {}}  # per Ray 
 def import_ray():
     """The ray module, or a one-line UserInputError saying how to install it."""
     try:
-        import ray
+        import ray  # ray: optional, the `ray` extra
     except ImportError:
         raise UserInputError("--backend ray: the `ray` package is not installed (pip install 'dynaflow_drake[ray]')") from None
     return ray
@@ -35,8 +39,6 @@ def import_ray():
 def run_ray(spec, configs, points, scenario_text: str, out: Path, trials: int, engine: str, chunk: int | None,
             workers: int | None, address: str | None, progress: bool = True) -> list[dict]:
     """Run every (config, point, trial < trials) not yet in out/results.jsonl as Ray tasks; return all records."""
-    from tqdm import tqdm
-
     ray = import_ray()
     out.mkdir(parents=True, exist_ok=True)
     check_meta(out, spec, scenario_text)
@@ -96,8 +98,6 @@ def _local_checkpoint(ray, checkpoint: str, digest: str, ref: list) -> str:
         else:
             folder = CACHE / digest
             if not (folder / ".complete").exists():
-                from dynaflow_drake.io import write_bytes_atomic
-
                 for name, data in ray.get(ref[0]).items():
                     write_bytes_atomic(folder / name, data)
                 write_bytes_atomic(folder / ".complete", b"")
@@ -107,9 +107,7 @@ def _local_checkpoint(ray, checkpoint: str, digest: str, ref: list) -> str:
 
 def _chunk_task(scenario_text: str, spec, config, items, engine: str, shipped) -> list[dict]:
     """A Ray task: one chunk's records (all its items; the driver keeps the missing ones)."""
-    import ray
-
-    from dynaflow_drake.composition import scenario as sc
+    import ray  # ray: optional, the `ray` extra
 
     scenarios = _WORKER["scenarios"]
     if scenario_text not in scenarios:
@@ -119,6 +117,6 @@ def _chunk_task(scenario_text: str, spec, config, items, engine: str, shipped) -
     checkpoint = None if shipped is None else _local_checkpoint(ray, config.checkpoint, *shipped)
     if engine == "drake":
         return [drake_trial(scenario, spec, config, p, i, _WORKER["planners"], checkpoint) for p, i in items]
-    from dynaflow_drake.montecarlo.batched import run_chunk
+    from dynaflow_drake.montecarlo.batched import run_chunk  # JAX/MJX: only for the batched engine
 
     return run_chunk(scenario, spec, config, items, checkpoint=checkpoint)

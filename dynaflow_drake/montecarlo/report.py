@@ -72,10 +72,10 @@ def table(summary: dict) -> str:
 
 def figure_png(summary: dict) -> bytes:
     """Grouped bars: survival per grid cell (x) for each method, with Wilson 95 % error bars (PNG bytes)."""
-    import matplotlib
+    import matplotlib  # matplotlib: only when the figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when the figure is drawn
 
     rows = summary["configs"]
     label = (lambda r: r["cell"]) if all(r.get("point", "-") == "-" for r in rows) else (lambda r: f"{r['cell']} {r['point']}")
@@ -105,10 +105,10 @@ def figure_png(summary: dict) -> bytes:
 def curves_png(summary: dict) -> bytes:
     """Per sweep (columns): survival (%, Wilson 95 % error bars) and mean distance (m) against the swept value,
     one line per method and cell (PNG bytes)."""
-    import matplotlib
+    import matplotlib  # matplotlib: only when the figure is drawn
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # matplotlib: only when the figure is drawn
 
     curves = summary["curves"]
     fig, axes = plt.subplots(2, len(curves), figsize=(3.2 * len(curves), 5.0), squeeze=False, sharex="col")

@@ -6,11 +6,15 @@ import dataclasses
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
+from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
 from dynaflow_drake.montecarlo import report
+from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray, run_ray
 from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, key_of, read_results, run_trials,
-                                              trial_key)
+                                              trial_extra, trial_key, trial_scenario)
 from dynaflow_drake.montecarlo.spec import default_spec_path, load_spec
 
 # drake: a Drake diagram per trial, in spawned workers; batched: one MJX batch per chunk; ray: chunks as Ray tasks
@@ -24,8 +28,6 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
 
     engine: what runs a Ray task's chunk (drake or batched); chunk: (point, trial) items per batch or Ray task
     (batched default: all of a config's; Ray + drake default: 4); address: a Ray cluster (None: a local one)."""
-    from dynaflow_drake.composition import scenario as sc
-
     scenario_path, out = Path(scenario_path), Path(out)
     scenario = sc.load_scenario(scenario_path, overrides=overrides)
     hold = isinstance(scenario.controller, sc.HoldPose)
@@ -37,14 +39,12 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
     if backend not in BACKENDS:
         raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
     if backend == "ray":
-        from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray
-
         if engine not in ENGINES:
             raise UserInputError(f"--engine: expected one of {list(ENGINES)}, got {engine!r}")
         import_ray()
     batched = backend == "batched" or (backend == "ray" and engine == "batched")
     if batched:
-        from dynaflow_drake.montecarlo.batched import check_scenario
+        from dynaflow_drake.montecarlo.batched import check_scenario  # JAX/MJX: only for the batched engine
 
         check_scenario(scenario)
     spec_path = Path(spec_path) if spec_path is not None else default_spec_path(scenario_path)
@@ -74,8 +74,6 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
     elif backend == "batched":
         records = _run_cells(spec, configs, points, scenario, out, trials, chunk, progress)
     else:
-        from dynaflow_drake.montecarlo.ray_backend import run_ray
-
         size = chunk if chunk is not None else (None if batched else 4)
         records = run_ray(spec, configs, points, sc.dump_scenario(scenario), out, trials, engine, size, workers, address,
                           progress)
@@ -94,8 +92,6 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
 
 def _check_points(scenario, spec, configs, points, spec_path: Path) -> None:
     """Every (config, point) trial scenario must validate; a failure names the spec (e.g. two entries of a kind)."""
-    from dynaflow_drake.montecarlo.runner import trial_extra, trial_scenario
-
     for c in configs:
         for p in points:
             try:
@@ -116,10 +112,7 @@ def _own_results(out: Path, backend: str) -> list[dict]:
 
 def _run_cells(spec, configs, points, scenario, out: Path, trials: int, chunk: int | None, progress: bool) -> list[dict]:
     """The batched backend: each chunk with a missing trial as one batch; its missing records appended when it ends."""
-    from tqdm import tqdm
-
-    from dynaflow_drake.composition import scenario as sc
-    from dynaflow_drake.montecarlo.batched import run_chunk
+    from dynaflow_drake.montecarlo.batched import run_chunk  # JAX/MJX: only for the batched engine
 
     out.mkdir(parents=True, exist_ok=True)
     check_meta(out, spec, sc.dump_scenario(scenario))

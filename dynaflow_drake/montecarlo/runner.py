@@ -18,6 +18,11 @@ import threading
 from pathlib import Path
 from typing import Sequence
 
+from tqdm import tqdm
+
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.composition.runner import simulate, summarize
+from dynaflow_drake.composition.station import build_diagram, load_scenario_planner
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_json_atomic
 from dynaflow_drake.montecarlo.spec import Config, Point, Push, Spec
@@ -96,9 +101,7 @@ def trial_extra(spec: Spec, point: Point) -> tuple:
 def trial_scenario(scenario, config: Config, push: Push | None, seed: int, extra: Sequence = ()):
     """The scenario of one trial, validated: random_seed `seed`; disturbances: the scenario's, the push (None:
     none), then `extra`; for a planner config its checkpoint, flow_steps, actions_per_plan and latency_ticks."""
-    from dynaflow_drake.composition import scenario as sc
-
-    pushes = [*scenario.disturbances] + ([] if push is None else [sc.Push(**dataclasses.asdict(push))]) + list(extra)
+    pushes = [*scenario.disturbances] + ([] if push is None else [sc.Push(**push._asdict())]) + list(extra)
     s = dataclasses.replace(scenario, random_seed=seed, disturbances=pushes)
     if config.checkpoint is not None:
         planner = dataclasses.replace(s.controller.planner, checkpoint=config.checkpoint, flow_steps=config.flow_steps)
@@ -114,7 +117,7 @@ def make_record(config: Config, point: Point, i: int, push: Push, seed: int, sur
                 distance, wall_s: float, backend: str | None = None) -> dict:
     """One results.jsonl record (`backend` only for the batched engine's)."""
     r = {"method": config.method, "cell": config.cell, "point": point.label, "trial": i, "config": dataclasses.asdict(config),
-         "seed": seed, "push": dataclasses.asdict(push)}
+         "seed": seed, "push": push._asdict()}
     if point.sweep is not None:
         r.update(sweep=point.sweep, value=point.value)
     r.update(survived=bool(survived), fall_time=fall_time, base_height_min=float(base_height_min), distance=float(distance),
@@ -151,9 +154,6 @@ def drake_trial(scenario, spec: Spec, config: Config, point: Point, i: int, plan
     """One trial as a Drake diagram: build with the trial's disturbances and seed, simulate, judge.
     `planners`: (checkpoint, flow_steps) -> loaded planner, kept across trials; `checkpoint`: where this
     process finds config.checkpoint (default: that path; the record keeps config's)."""
-    from dynaflow_drake.composition.station import build_diagram, load_scenario_planner
-    from dynaflow_drake.composition.runner import simulate, summarize
-
     push, seed = spec.draw_push(i), spec.trial_seed(i)
     local = config if checkpoint is None else dataclasses.replace(config, checkpoint=checkpoint)
     trial = trial_scenario(scenario, local, push, seed, trial_extra(spec, point))
@@ -174,8 +174,6 @@ def drake_trial(scenario, spec: Spec, config: Config, point: Point, i: int, plan
 def run_trials(spec: Spec, configs: list[Config], points: list[Point], scenario_text: str, out: Path, trials: int,
                workers: int, progress: bool = True) -> list[dict]:
     """Run every (config, point, trial < trials) not yet in out/results.jsonl; return all records of this grid."""
-    from tqdm import tqdm
-
     tqdm.set_lock(threading.RLock())  # only this process draws bars; tqdm's default semaphore leaks under spawn
     out.mkdir(parents=True, exist_ok=True)
     check_meta(out, spec, scenario_text)
@@ -198,7 +196,6 @@ def run_trials(spec: Spec, configs: list[Config], points: list[Point], scenario_
 def _init_worker(scenario_text: str, spec: Spec) -> None:
     """Worker start-up: one XLA/BLAS thread (the pool is the parallelism), then remember the scenario."""
     os.environ.update(worker_env())
-    from dynaflow_drake.composition import scenario as sc
 
     _WORKER.update(scenario=sc.load_scenario(scenario_text=scenario_text), spec=spec, planners={})
 

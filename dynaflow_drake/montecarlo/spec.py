@@ -13,30 +13,61 @@ import itertools
 import math
 import typing
 from pathlib import Path
+from typing import Annotated, Any, Dict, List, Optional
 
 import numpy as np
 import yaml
+from pydrake.common.yaml import yaml_load_data
 
 from dynaflow_drake import yaml_input
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.config_schema import PLAIN, AtLeast, check
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.composition.scenario import check_disturbance, parse_disturbance, with_value
 from dynaflow_drake.robot.config import GO1
+from dynaflow_drake.systems.disturbances import PushSpec, sample_push
 
 METHODS = ("dynaflow", "sa")  # "sa": SA-Rollout (the planner's action channels executed by the plant)
 HOLD_POSE = "hold_pose"  # the single "method" of a !HoldPose scenario (no planner, no grid)
-_RANGES = {"magnitude": (0.0, 50.0), "direction_deg": (0.0, 360.0), "start_time": (1.0, 2.0), "duration": (0.1, 0.1)}
-_KEYS = ("trials", "seed", "push", "disturbances", "sweeps", "grid", "methods")
-_GRID = ("actions_per_plan", "flow_steps", "latency_ticks")
+Push = PushSpec  # one drawn push (the Drake side's type)
 
 
-@dataclasses.dataclass(frozen=True)
-class Push:
-    """One drawn push (horizontal force on the trunk CoM)."""
+# ------------------------------------------------------------------------- the file's schema
 
-    start_time: float
-    duration: float
-    magnitude: float
-    direction_deg: float
+
+@dataclasses.dataclass
+class PushRanges:
+    """`push:`: each value of trial i's push drawn uniformly from its [min, max] range (defaults: !RandomPush's)."""
+
+    magnitude: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().magnitude)
+    direction_deg: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().direction_deg)
+    start_time: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().start_time)
+    duration: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().duration)
+
+
+@dataclasses.dataclass
+class Grid:
+    """`grid:`: every combination is one cell (latency_ticks None: the scenario's)."""
+
+    actions_per_plan: Annotated[List[int], AtLeast(1)] = dataclasses.field(default_factory=lambda: [5])
+    flow_steps: Annotated[List[int], AtLeast(1)] = dataclasses.field(default_factory=lambda: [1])
+    latency_ticks: Optional[Annotated[List[int], AtLeast(1)]] = None
+
+
+@dataclasses.dataclass
+class SpecFile:
+    """A spec file's keys. `disturbances` and each sweep's `disturbance` are scenario entries (their own schema,
+    read like a scenario's); a sweep is {disturbance: !Entry {...}, <field>: [values]}."""
+
+    trials: Annotated[int, AtLeast(1)] = 1000
+    seed: Annotated[int, AtLeast(0)] = 0
+    push: Optional[PushRanges] = None
+    disturbances: Optional[List[Any]] = None
+    sweeps: Optional[Dict[str, Dict[str, Any]]] = None
+    grid: Optional[Grid] = None
+    methods: Optional[Dict[str, str]] = None
+
+
+_SECTIONS = ("push", "disturbances", "sweeps", "grid", "methods")  # an empty one (~, [], {}) means the default
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,10 +128,7 @@ class Spec:
 
     def draw_push(self, i: int) -> Push:
         """Push of trial i: a function of (seed, i) only."""
-        rng = np.random.default_rng([self.seed, i])
-        p = self.push
-        return Push(start_time=float(rng.uniform(*p["start_time"])), duration=float(rng.uniform(*p["duration"])),
-                    magnitude=float(rng.uniform(*p["magnitude"])), direction_deg=float(rng.uniform(*p["direction_deg"])))
+        return sample_push(np.random.default_rng([self.seed, i]), **self.push)
 
     def trial_seed(self, i: int) -> int:
         """The scenario random_seed of trial i (planner noise keys, random entries): a function of (seed, i) only."""
@@ -118,7 +146,7 @@ class Spec:
         """Every sweep's points in order ([Point()] without sweeps)."""
         if not self.sweeps:
             return [Point()]
-        return [Point(s.name, v, with_value(s.entry, s.field, v)) for s in self.sweeps for v in s.values]
+        return [Point(s.name, v, sc.with_value(s.entry, s.field, v)) for s in self.sweeps for v in s.values]
 
     def fingerprint(self) -> dict:
         """What results.jsonl depends on (not trials: a rerun may add trials)."""
@@ -143,8 +171,6 @@ def default_spec_path(scenario_path: Path) -> Path:
 def load_spec(path: Path, horizon: int = GO1.horizon, need_methods: bool = True, latency_ticks: int = 0) -> Spec:
     """Read and validate a spec file (YAML tags only on disturbance entries); every problem is one
     UserInputError line naming the file and key. latency_ticks: the scenario's (bounds actions_per_plan)."""
-    from pydrake.common.yaml import yaml_load_data
-
     path = Path(path)
     text = yaml_input.read_text(path, "Monte Carlo spec")
     yaml_input.check_text(text, str(path))
@@ -156,70 +182,55 @@ def load_spec(path: Path, horizon: int = GO1.horizon, need_methods: bool = True,
 
 
 def parse_spec(raw, source: str, horizon: int = GO1.horizon, need_methods: bool = True, latency_ticks: int = 0) -> Spec:
-    """Validate a spec mapping (see load_spec)."""
+    """Validate a spec mapping (see load_spec): its types against SpecFile, then the values."""
     def fail(key: str, msg: str):
         raise UserInputError(f"{source}: {key}: {msg}")
 
-    if not isinstance(raw, dict) or "_tag" in raw:
-        fail("spec", f"expected a mapping with keys {list(_KEYS)}")
-    for key in raw:
-        if key not in _KEYS and not str(key).startswith("_"):  # root `_` keys hold YAML anchors
-            fail(str(key), f"unknown key (expected one of {list(_KEYS)})")
-    trials = _integer(raw.get("trials", 1000), "trials", fail, 1)
-    seed = _integer(raw.get("seed", 0), "seed", fail, 0)
-    push = _push(raw.get("push") or {}, fail)
-    grid = _mapping(raw.get("grid") or {}, "grid", fail, "{actions_per_plan: [...], flow_steps: [...], latency_ticks: [...]}")
-    for key in grid:
-        if key not in _GRID:
-            fail(f"grid.{key}", f"unknown key (expected one of {list(_GRID)})")
-    lat = None if "latency_ticks" not in grid else _int_list(grid["latency_ticks"], "grid.latency_ticks", fail, 0, None)
-    apc = _int_list(grid.get("actions_per_plan", [5]), "grid.actions_per_plan", fail, 1, horizon - max(lat or (latency_ticks,)))
-    fs = _int_list(grid.get("flow_steps", [1]), "grid.flow_steps", fail, 1, None)
+    if isinstance(raw, dict):
+        raw = {k: None if k in _SECTIONS and not v else v for k, v in raw.items()}
+    check(raw, SpecFile, "", source, scalars=PLAIN)
+    f = SpecFile(**{k: v for k, v in raw.items() if not str(k).startswith("_")})  # root `_` keys hold YAML anchors
+    push = dataclasses.asdict(PushRanges(**(f.push or {})))
+    for key, r in push.items():
+        if len(r) != 2 or not all(math.isfinite(x) for x in r) or r[0] > r[1] or (key != "direction_deg" and r[0] < 0):
+            fail(f"push.{key}", f"expected [min, max] with 0 <= min <= max, got {r!r}")
+    grid = Grid(**(f.grid or {}))
+    lat = None if grid.latency_ticks is None else _int_list(grid.latency_ticks, "grid.latency_ticks", fail, 0, None)
+    apc = _int_list(grid.actions_per_plan, "grid.actions_per_plan", fail, 1, horizon - max(lat or (latency_ticks,)))
+    fs = _int_list(grid.flow_steps, "grid.flow_steps", fail, 1, None)
     if lat is not None and max(lat) > min(apc):
         fail("grid.latency_ticks", f"expected values <= every actions_per_plan ({min(apc)}), got {list(lat)}")
-    methods = _mapping(raw.get("methods") or {}, "methods", fail, "{method: checkpoint path}")
+    methods = f.methods or {}
     for name, ck in methods.items():
         if name not in METHODS:
             fail(f"methods.{name}", f"unknown method (expected one of {list(METHODS)})")
-        if not isinstance(ck, str) or not ck:
+        if not ck:
             fail(f"methods.{name}", f"expected a checkpoint path, got {ck!r}")
     if need_methods and not methods:
         fail("methods", f"expected at least one of {list(METHODS)} with a checkpoint path")
-    disturbances = _entries(raw.get("disturbances") or [], source, fail)
-    sweeps = _sweeps(raw.get("sweeps") or {}, source, fail)
-    return Spec(trials, seed, push, apc, fs, dict(methods), lat, disturbances, sweeps)
+    disturbances = tuple(sc.parse_disturbance(d, source, f"disturbances[{i}]") for i, d in enumerate(f.disturbances or ()))
+    sweeps = _sweeps(f.sweeps or {}, source, fail)
+    ranges = {k: [float(a), float(b)] for k, (a, b) in push.items()}
+    return Spec(f.trials, f.seed, ranges, apc, fs, dict(methods), lat, disturbances, sweeps)
 
 
-def _mapping(v, key: str, fail, shape: str) -> dict:
-    if not isinstance(v, dict) or "_tag" in v:
-        fail(key, f"expected a mapping {shape}")
-    return v
-
-
-def _entries(v, source: str, fail) -> tuple:
-    if not isinstance(v, list):
-        fail("disturbances", "expected a list of disturbance entries (!SensorNoise {...}, ...)")
-    return tuple(parse_disturbance(d, source, f"disturbances[{i}]") for i, d in enumerate(v))
-
-
-def _sweeps(v, source: str, fail) -> tuple:
+def _sweeps(v: dict, source: str, fail) -> tuple:
     """sweeps: {name: {disturbance: !Entry {...}, <field>: [values]}}: one numeric field swept per curve."""
-    _mapping(v, "sweeps", fail, "{name: {disturbance: !Entry {...}, field: [values]}}")
     out = []
     for name, s in v.items():
         key = f"sweeps.{name}"
-        if not isinstance(s, dict) or "_tag" in s or "disturbance" not in s or len(s) != 2:
+        if "disturbance" not in s or len(s) != 2:
             fail(key, "expected a mapping {disturbance: !Entry {...}, <field>: [values]} (one swept field)")
         if "=" in str(name) or not str(name):
             fail(key, "expected a name without '='")
-        entry = parse_disturbance(s["disturbance"], source, f"{key}.disturbance")
+        entry = sc.parse_disturbance(s["disturbance"], source, f"{key}.disturbance")
         (field, values), = ((k, x) for k, x in s.items() if k != "disturbance")
         hints = typing.get_type_hints(type(entry))
         if field not in hints or field == "seed":
             fail(f"{key}.{field}", f"not a field of !{type(entry).__name__} (expected one of {sorted(set(hints) - {'seed'})})")
-        if (not isinstance(values, list) or not values or len(set(values)) != len(values)
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in values)):
-            fail(f"{key}.{field}", f"expected a non-empty list of distinct numbers, got {values!r}")
+        check(values, Annotated[List[float], AtLeast(1)], f"{key}.{field}", source, scalars=PLAIN)
+        if len(set(values)) != len(values) or not all(math.isfinite(x) for x in values):
+            fail(f"{key}.{field}", f"expected distinct finite numbers, got {values!r}")
         t = hints[field]
         if int in (t, *typing.get_args(t)) and not all(float(x).is_integer() for x in values):
             fail(f"{key}.{field}", f"expected integers (ticks), got {values!r}")
@@ -228,40 +239,16 @@ def _sweeps(v, source: str, fail) -> tuple:
                 if not cond:
                     fail(k, f"expected {expected}, got {got!r} (with {_field} = {_x:g})")
 
-            check_disturbance(with_value(entry, field, x), f"{key}.disturbance", need)
+            sc.check_disturbance(sc.with_value(entry, field, x), f"{key}.disturbance", need)
         out.append(Sweep(str(name), entry, str(field), tuple(float(x) for x in values)))
     return tuple(out)
 
 
-def _integer(v, key: str, fail, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        fail(key, f"expected an integer >= {lo}, got {v!r}")
-    return v
-
-
-def _int_list(v, key: str, fail, lo: int, hi: int | None) -> tuple:
-    if not isinstance(v, list) or not v:
-        fail(key, f"expected a non-empty list of integers, got {v!r}")
+def _int_list(v: list, key: str, fail, lo: int, hi: int | None) -> tuple:
+    """The values of a (type-checked, non-empty) list of integers, each in [lo, hi] and distinct."""
     for x in v:
-        if isinstance(x, bool) or not isinstance(x, int) or x < lo or (hi is not None and x > hi):
+        if x < lo or (hi is not None and x > hi):
             fail(key, f"expected integers >= {lo}" + (f" and <= the horizon {hi}" if hi is not None else "") + f", got {x!r}")
     if len(set(v)) != len(v):
         fail(key, f"expected distinct values, got {v!r}")
     return tuple(v)
-
-
-def _push(p, fail) -> dict:
-    if not isinstance(p, dict) or "_tag" in p:
-        fail("push", f"expected a mapping of [min, max] ranges for {list(_RANGES)}")
-    out = {}
-    for key in p:
-        if key not in _RANGES:
-            fail(f"push.{key}", f"unknown key (expected one of {list(_RANGES)})")
-    for key, default in _RANGES.items():
-        r = p.get(key, list(default))
-        ok = (isinstance(r, list) and len(r) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                           and math.isfinite(x) for x in r) and r[0] <= r[1])
-        if not ok or (key != "direction_deg" and r[0] < 0):
-            fail(f"push.{key}", f"expected [min, max] with 0 <= min <= max, got {r!r}")
-        out[key] = [float(r[0]), float(r[1])]
-    return out

@@ -5,11 +5,16 @@ from __future__ import annotations
 import json
 import time
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from dynaflow_drake.machine import machine_info
+from dynaflow_drake.physics.mjx_import import mjx
+from dynaflow_drake.physics.mjx_rollout import get_physics
 from dynaflow_drake.physics.model import keyframe_state
-from dynaflow_drake.robot.config import Go1Config
+from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
+from dynaflow_drake.robot.config import GO1, Go1Config
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -27,12 +32,6 @@ def bench_physics(cfg: Go1Config, horizon: int, batch_sizes: list[int], repeats:
 
     Bare MJX is horizon x substeps batched mjx.step calls in one loop (no action map, no state packing):
     Φ's batched rollout over the same number of physics steps is reported as a ratio of it."""
-    import jax
-    import jax.numpy as jnp
-
-    from dynaflow_drake.physics.mjx_rollout import get_physics
-    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
-
     rng = np.random.default_rng(0)
     x0 = keyframe_state(cfg)
     U = rng.uniform(-0.5, 0.5, (horizon, 12))
@@ -82,25 +81,17 @@ def bench_physics(cfg: Go1Config, horizon: int, batch_sizes: list[int], repeats:
 
 def _batched_data(phys, xb):
     """A batch of mjx.Data at states xb holding the nominal-pose targets (what bare mjx.step starts from)."""
-    import jax
-    import jax.numpy as jnp
-
     return jax.vmap(lambda x: phys.data(x, jnp.zeros(12, x.dtype)))(xb)
 
 
 def _bare_steps(phys, d, n: int):
     """n batched mjx.step calls in a loop, nothing else: the floor Φ's cost is compared with."""
-    import jax
-    from dynaflow_drake.physics.mjx_import import mjx
-
     step = jax.vmap(lambda d: mjx.step(phys.model, d))
     with jax.default_matmul_precision("highest"):
         return jax.lax.fori_loop(0, n, lambda _, d: step(d), d)
 
 
 def _loss(phys, x0, U):
-    import jax.numpy as jnp
-
     X = phys.rollout(x0, U)
     return jnp.sum(X[:, 2]) + jnp.sum(X[:, 19] ** 2)
 
@@ -128,8 +119,6 @@ def format_table(r: dict) -> str:
 
 
 def run(args) -> int:
-    from dynaflow_drake.robot.config import GO1
-
     r = bench_physics(GO1, args.horizon, args.batch_sizes, args.repeats, not args.no_grad, log=lambda *a: None,
                       mujoco_c=not args.no_mujoco_c)
     print(format_table(r))

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 
+from dynaflow_drake.physics.model import load_model, model_hash
+from dynaflow_drake.robot.config import GO1
+
 
 def register(subparsers, bench) -> None:
     model = subparsers.add_parser("model", help="the Go1 model").add_subparsers(dest="model_command", metavar="ACTION", required=True)
@@ -20,9 +23,6 @@ def register(subparsers, bench) -> None:
 
 
 def _model_info(args) -> int:
-    from dynaflow_drake.physics.model import load_model, model_hash
-    from dynaflow_drake.robot.config import GO1
-
     m = load_model(GO1)
     print(json.dumps({
         "model_path": GO1.to_dict()["model_path"],
@@ -36,6 +36,6 @@ def _model_info(args) -> int:
 
 
 def _bench_physics(args) -> int:
-    from dynaflow_drake.physics.bench import run
+    from dynaflow_drake.physics.bench import run  # JAX: only for this command
 
     return run(args)

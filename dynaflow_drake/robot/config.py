@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dynaflow_drake.errors import UserInputError
+
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENE = REPO_ROOT / "models" / "go1" / "scene.xml"
 
@@ -68,8 +70,6 @@ class Go1Config:
 
     def with_action_scale(self, scale) -> "Go1Config":
         """This config with another action scale: a name of ACTION_SCALES or 12 numbers (UserInputError otherwise)."""
-        from dynaflow_drake.errors import UserInputError
-
         try:
             values = ACTION_SCALES[scale] if isinstance(scale, str) else tuple(float(s) for s in scale)
             return dataclasses.replace(self, action_scale=values)

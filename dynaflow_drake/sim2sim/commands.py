@@ -7,6 +7,9 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.machine import machine_info
 from dynaflow_drake.robot.config import REPO_ROOT
 
 DEFAULT_SCENARIO = REPO_ROOT / "scenarios" / "trot_closed_loop.yaml"
@@ -41,14 +44,12 @@ def register(subparsers, bench) -> None:
 
 
 def _sim2sim(args) -> int:
-    from dynaflow_drake.composition import scenario as sc
-    from dynaflow_drake.errors import UserInputError
-    from dynaflow_drake.expert.policy import load_expert
-    from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
-    from dynaflow_drake.sim2sim import gap as G
-    from dynaflow_drake.sim2sim import report
-    from dynaflow_drake.sim2sim.run import PLANTS, plant_scenarios, run_once
-    from dynaflow_drake.composition.station import load_scenario_planner
+    from dynaflow_drake.composition import scenario as sc  # pydrake: only for this command
+    from dynaflow_drake.expert.policy import load_expert  # JAX: only for this command
+    from dynaflow_drake.sim2sim import gap as G  # JAX: only for this command
+    from dynaflow_drake.sim2sim import report  # matplotlib: only for this command
+    from dynaflow_drake.sim2sim.run import PLANTS, plant_scenarios, run_once  # JAX: only for this command
+    from dynaflow_drake.composition.station import load_scenario_planner  # pydrake: only for this command
 
     for name in ("seeds", "episodes", "steps"):
         if getattr(args, name) < 1:
@@ -111,13 +112,10 @@ def _sim2sim(args) -> int:
 
 
 def _bench(args) -> int:
-    from dynaflow_drake.composition import scenario as sc
-    from dynaflow_drake.errors import UserInputError
-    from dynaflow_drake.expert.policy import load_expert
-    from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
-    from dynaflow_drake.machine import machine_info
-    from dynaflow_drake.sim2sim.bench import DEFAULT_SETTINGS, bench, table
-    from dynaflow_drake.composition.station import load_scenario_planner
+    from dynaflow_drake.composition import scenario as sc  # pydrake: only for this command
+    from dynaflow_drake.expert.policy import load_expert  # JAX: only for this command
+    from dynaflow_drake.sim2sim.bench import DEFAULT_SETTINGS, bench, table  # JAX: only for this command
+    from dynaflow_drake.composition.station import load_scenario_planner  # pydrake: only for this command
 
     if not args.reference_dt > 0 or min(args.episodes, args.steps, args.repeats) < 1:
         raise UserInputError("--reference-dt, --episodes, --steps, --repeats: expected positive values")
