@@ -26,12 +26,6 @@ def home(cfg):
     return keyframe_state(cfg)
 
 
-@pytest.fixture(scope="session")
-def arrays(cfg):
-    """Synthetic training arrays (the `dynaflow bench train` ones) for tiny training runs."""
-    from dynaflow_drake.flow.bench import _synthetic_arrays
-
-    return _synthetic_arrays(cfg)
 
 
 @pytest.fixture(scope="session")
@@ -44,3 +38,34 @@ def mid_stride(cfg, home):
     u[:, [2, 11]] = -0.8  # and their calves folded: the diagonal pair lifts
     x = MujocoRollout(cfg).rollout(home, u)[-1]
     return x
+
+
+@pytest.fixture(scope="session")
+def random_action_dataset(cfg, home, tmp_path_factory):
+    """8 standing-and-shifting trajectories of 40 steps (smoothed random actions from home, rolled out in MuJoCo C),
+    saved as a dataset file: (path, Dataset). The evaluation and baseline tests share it."""
+    from dynaflow_drake.data.dataset import Dataset, make_meta, save_dataset
+    from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
+
+    n_traj, steps = 8, 40
+    rng = np.random.default_rng(0)
+    U = np.clip(np.cumsum(rng.normal(0, 0.03, (n_traj, steps, 12)), axis=1), -1, 1)
+    roll = MujocoRollout(cfg)
+    X = np.stack([np.concatenate([home[None], roll.rollout(home, u)[:-1]]) for u in U])
+    assert X[..., 2].min() > cfg.fail_height_tracking  # none falls: the held-out split keeps them all
+    ds = Dataset(X.astype(np.float32), np.zeros((n_traj, steps, 3), np.float32), np.zeros((n_traj, steps), np.int32),
+                 U.astype(np.float32), make_meta(cfg, seed=0, source="test", expert="random actions", precision="float64",
+                                                 created_at="2026-01-01T00:00:00Z"))
+    path = tmp_path_factory.mktemp("random_action_data") / "tiny.npz"
+    save_dataset(path, ds)
+    return path, ds
+
+
+@pytest.fixture(scope="session")
+def arrays(cfg, random_action_dataset):
+    """The random-action dataset as training arrays, for tiny training runs: tests that train the same tiny setup
+    on them share one traced update (flow/train.py)."""
+    from dynaflow_drake.flow import batches
+
+    _, ds = random_action_dataset
+    return batches.device_arrays(ds, np.arange(len(ds.states)), cfg.horizon)

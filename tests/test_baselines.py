@@ -14,7 +14,7 @@ from dynaflow_drake.baselines.id_train import train_inverse_dynamics, transition
 from dynaflow_drake.baselines.inverse_dynamics import IDConfig, load_inverse_dynamics
 from dynaflow_drake.baselines.projection import MATCHED, project_plan, project_transition, vertex_actions
 from dynaflow_drake.baselines.stepper import OneStep
-from dynaflow_drake.data.dataset import Dataset, dataset_hash, make_meta, save_dataset
+from dynaflow_drake.data.dataset import Dataset, dataset_hash, save_dataset
 from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.methods import Context, MethodSpec, Sampler, parse_method
@@ -24,48 +24,33 @@ from dynaflow_drake.flow.train import Trainer
 from dynaflow_drake.physics.mjx_rollout import get_physics
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 
-N_TRAJ, T, H, B = 8, 40, 4, 2
+H, B = 4, 2
 TINY_ID = IDConfig(hidden=(32,), steps=60, batch_size=64, held_out_fraction=0.25)
 
 
 @pytest.fixture(scope="module")
-def dataset(cfg, home, tmp_path_factory):
-    """Smoothed random actions from home, rolled out in MuJoCo C (the data of tests/test_evaluate_cli.py)."""
-    rng = np.random.default_rng(0)
-    U = np.clip(np.cumsum(rng.normal(0, 0.03, (N_TRAJ, T, 12)), axis=1), -1, 1)
-    roll = MujocoRollout(cfg)
-    X = np.stack([np.concatenate([home[None], roll.rollout(home, u)[:-1]]) for u in U])
-    ds = Dataset(X.astype(np.float32), np.zeros((N_TRAJ, T, 3), np.float32), np.zeros((N_TRAJ, T), np.int32),
-                 U.astype(np.float32), make_meta(cfg, seed=0, source="test", expert="random actions", precision="float64",
-                                                 created_at="2026-01-01T00:00:00Z"))
-    path = tmp_path_factory.mktemp("baselines_data") / "tiny.npz"
-    save_dataset(path, ds)
-    return path, ds
-
-
-@pytest.fixture(scope="module")
-def id_model(dataset, tmp_path_factory):
+def id_model(random_action_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("id") / "id"
-    held = train_inverse_dynamics(dataset[0], TINY_ID, out, progress=False)
+    held = train_inverse_dynamics(random_action_dataset[0], TINY_ID, out, progress=False)
     return out, held
 
 
 @pytest.fixture(scope="module")
-def vanilla(dataset, tmp_path_factory):
+def vanilla(random_action_dataset, tmp_path_factory):
     """An untrained tiny Vanilla checkpoint (horizon 4): the methods' shapes and equalities need no training."""
-    path, ds = dataset
+    path, ds = random_action_dataset
     config = TrainConfig.from_dict({"model": "small", "method": "vanilla", "horizon": H, "batch_size": 8, "steps": 1,
                                     "held_out_fraction": 0.25})
-    trainer = Trainer.create(config, batches.device_arrays(ds, np.arange(N_TRAJ), H))
+    trainer = Trainer.create(config, batches.device_arrays(ds, np.arange(len(ds.states)), H))
     out = tmp_path_factory.mktemp("vanilla") / "vanilla"
     trainer.save(out, dataset_hash(path))
     return out
 
 
 @pytest.fixture(scope="module")
-def windows(dataset):
-    _, ds = dataset
-    arrays = batches.device_arrays(ds, np.arange(N_TRAJ), H)
+def windows(random_action_dataset):
+    _, ds = random_action_dataset
+    arrays = batches.device_arrays(ds, np.arange(len(ds.states)), H)
     return {k: np.asarray(v) for k, v in batches.sample_windows(arrays, jax.random.PRNGKey(1), B, H).items()}
 
 
@@ -81,8 +66,8 @@ def test_one_step_matches_mujoco_c(cfg, home, mid_stride):
     np.testing.assert_array_equal(OneStep(cfg)(x, u), np.stack([sim.step(a, b) for a, b in zip(x, u)]))
 
 
-def test_id_model_held_out_error_is_reported_finite_and_reproducible(dataset, id_model):
-    path, ds = dataset
+def test_id_model_held_out_error_is_reported_finite_and_reproducible(random_action_dataset, id_model):
+    path, ds = random_action_dataset
     out, held = id_model
     manifest = json.loads((out / "checkpoint.json").read_text())
     assert manifest["kind"] == "dynaflow_inverse_dynamics" and manifest["held_out"] == json.loads(json.dumps(held))
@@ -99,8 +84,8 @@ def test_id_model_held_out_error_is_reported_finite_and_reproducible(dataset, id
     np.testing.assert_allclose(np.sqrt(np.mean((np.asarray(model(x, xn)) - u) ** 2)), held["action_rmse"], rtol=1e-5)
 
 
-def test_train_id_refuses_state_only_data_in_one_line(dataset, tmp_path, capsys):
-    path, ds = dataset
+def test_train_id_refuses_state_only_data_in_one_line(random_action_dataset, tmp_path, capsys):
+    path, ds = random_action_dataset
     state_only = tmp_path / "state_only.npz"
     save_dataset(state_only, Dataset(ds.states, ds.commands, ds.gait, None, ds.meta))
     assert cli.main(["train-id", "--dataset", str(state_only), "--out", str(tmp_path / "id")]) == 2
@@ -126,13 +111,15 @@ def test_guidance_with_scale_zero_is_vanilla_and_a_small_step_lowers_the_objecti
     x0, c = windows["x0"], windows["cond"]
     plain, _ = van.sample(x0, c, 0)
     np.testing.assert_allclose(guided._guided(x0, c, 0, 0.0, 1), plain, atol=1e-5)  # the gradient is computed, times 0
+    # the guidance step is z - scale * grad G(z) in flow space, so at scale 1 the same compiled sampler shows grad G
+    normalize = van.planner.model.state_norm.normalize
+    grad = normalize(plain, np) - normalize(guided._guided(x0, c, 0, 1.0, 1), np)
+    assert np.abs(grad).max() > 0
     # one guidance step of a size well inside the objective's first-order regime lowers it
-    step, model = get_physics(cfg).step, van.planner.model
-    G = lambda X: float(jnp.sum(sae_objective(step, guided.id_model, jnp.asarray(x0), jnp.asarray(X, jnp.float32))))
-    grad = jax.grad(lambda z: jnp.sum(sae_objective(step, guided.id_model, jnp.asarray(x0), model.states_from_flow(z))))(
-        model.state_norm.normalize(jnp.asarray(plain, jnp.float32), jnp))
-    scale = 1e-3 * G(plain) / float(jnp.sum(grad ** 2))
-    assert G(guided._guided(x0, c, 0, scale, 1)) < G(plain)
+    step = get_physics(cfg).step
+    G = jax.jit(lambda X: jnp.sum(sae_objective(step, guided.id_model, jnp.asarray(x0), X)))
+    scale = 1e-3 * float(G(plain)) / float(np.sum(grad ** 2))
+    assert float(G(guided._guided(x0, c, 0, scale, 1))) < float(G(plain))
 
 
 def test_tracker_states_are_f_of_its_actions(cfg, vanilla, ctx, windows):

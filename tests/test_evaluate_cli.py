@@ -7,17 +7,15 @@ import numpy as np
 import pytest
 
 from dynaflow_drake import cli
-from dynaflow_drake.data.dataset import Dataset, dataset_hash, make_meta, save_dataset
+from dynaflow_drake.data.dataset import Dataset, dataset_hash, save_dataset
 from dynaflow_drake.eval.commands import parse_checkpoints
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.train import Trainer, run_loop
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 
-N_TRAJ, T = 8, 40
 N, TRACK = 4, 2
-# --sae-batch equal to the tracking batch (5 entries x TRACK plans): the solver compiles once.
+# --sae-batch: the tracking batch (5 entries x TRACK plans); on a CPU the solver runs 32 rows at a time whatever it is.
 SAE_BATCH = 5 * TRACK
 TINY = {"model": "small", "batch_size": 8, "steps": 2, "log_every": 1, "checkpoint_every": 2, "held_out_fraction": 0.25}
 ENTRIES = ["Data", "DynaFlow", "Vanilla", "SA-State", "SA-Rollout"]
@@ -25,26 +23,9 @@ PHI_TOLERANCE = 5e-3  # MJX float32 plans vs a MuJoCo C float64 replay over 16 s
 
 
 @pytest.fixture(scope="module")
-def dataset(cfg, home, tmp_path_factory):
-    """Standing-and-shifting trajectories (small smoothed random actions), rolled out in MuJoCo C, as a dataset file."""
-    rng = np.random.default_rng(0)
-    U = np.clip(np.cumsum(rng.normal(0, 0.03, (N_TRAJ, T, 12)), axis=1), -1, 1)
-    roll = MujocoRollout(cfg)
-    X = np.stack([np.concatenate([home[None], roll.rollout(home, u)[:-1]]) for u in U])
-    assert X[..., 2].min() > cfg.fail_height_tracking  # none falls: the split keeps them all
-    ds = Dataset(X.astype(np.float32), np.zeros((N_TRAJ, T, 3), np.float32), np.zeros((N_TRAJ, T), np.int32),
-                 U.astype(np.float32), make_meta(cfg, seed=0, source="test", expert="random actions", precision="float64",
-                                                 created_at="2026-01-01T00:00:00Z"))
-    path = tmp_path_factory.mktemp("eval_data") / "tiny.npz"
-    save_dataset(path, ds)
-    return path, ds
-
-
-@pytest.fixture(scope="module")
-def checkpoints(cfg, dataset, tmp_path_factory):
+def checkpoints(random_action_dataset, arrays, tmp_path_factory):
     """One tiny checkpoint per method, trained 2 steps on the dataset's trajectories."""
-    path, ds = dataset
-    arrays = batches.device_arrays(ds, np.arange(N_TRAJ), cfg.horizon)
+    path, _ = random_action_dataset
     root = tmp_path_factory.mktemp("eval_ckpts")
     out = {}
     for name, method in (("DynaFlow", "dynaflow"), ("Vanilla", "vanilla"), ("SA", "sa")):
@@ -55,9 +36,9 @@ def checkpoints(cfg, dataset, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def evaluated(dataset, checkpoints, tmp_path_factory):
+def evaluated(random_action_dataset, checkpoints, tmp_path_factory):
     out = tmp_path_factory.mktemp("eval_out")
-    argv = ["evaluate", "--dataset", str(dataset[0]), "--out", str(out), "--n", str(N), "--seed", "3",
+    argv = ["evaluate", "--dataset", str(random_action_dataset[0]), "--out", str(out), "--n", str(N), "--seed", "3",
             "--tracking", str(TRACK), "--sae-batch", str(SAE_BATCH)]
     for name, path in checkpoints.items():
         argv += ["--checkpoint", f"{name}={path}"]
@@ -83,10 +64,10 @@ def test_evaluate_writes_results_for_every_entry(evaluated):
         assert e["tracking"]["runs"] == TRACK and 0 <= e["tracking"]["survival_mean"] <= 1
 
 
-def test_protocol_records_checkpoints_seeds_and_solver(evaluated, dataset, checkpoints):
+def test_protocol_records_checkpoints_seeds_and_solver(evaluated, random_action_dataset, checkpoints):
     _, _, results = evaluated
     p = results["protocol"]
-    assert p["dataset_hash"] == dataset_hash(dataset[0]) and p["n_samples"] == N
+    assert p["dataset_hash"] == dataset_hash(random_action_dataset[0]) and p["n_samples"] == N
     assert p["window_seed"] == 3 and p["noise_seed"] == 3 and p["flow_steps"] == 1
     assert "EMA" in p["checkpoint_selection"]
     for name, path in checkpoints.items():
@@ -131,17 +112,17 @@ def test_box_plot_and_tracking_plot_are_pngs(evaluated):
         assert img.shape[0] > 200 and img.shape[1] > 400 and img.std() > 0.01, name  # drawn, not blank
 
 
-def test_bad_checkpoint_specs_are_one_line_errors(dataset, tmp_path, capsys):
+def test_bad_checkpoint_specs_are_one_line_errors(random_action_dataset, tmp_path, capsys):
     with pytest.raises(UserInputError, match="expected NAME=PATH"):
         parse_checkpoints(["just/a/path"])
     with pytest.raises(UserInputError, match="given twice"):
         parse_checkpoints(["A=x", "A=y"])
-    rc = cli.main(["evaluate", "--dataset", str(dataset[0]), "--out", str(tmp_path), "--checkpoint", f"X={tmp_path / 'none'}"])
+    rc = cli.main(["evaluate", "--dataset", str(random_action_dataset[0]), "--out", str(tmp_path), "--checkpoint", f"X={tmp_path / 'none'}"])
     assert rc == 2 and "not a checkpoint" in capsys.readouterr().err
 
 
-def test_checkpoints_of_another_dataset_are_refused(dataset, checkpoints, tmp_path, capsys):
-    path, ds = dataset
+def test_checkpoints_of_another_dataset_are_refused(random_action_dataset, checkpoints, tmp_path, capsys):
+    path, ds = random_action_dataset
     other = tmp_path / "other.npz"
     save_dataset(other, Dataset(ds.states[:, ::-1].copy(), ds.commands, ds.gait, ds.actions, ds.meta))
     rc = cli.main(["evaluate", "--dataset", str(other), "--out", str(tmp_path / "o"), "--checkpoint", f"V={checkpoints['Vanilla']}"])

@@ -46,6 +46,7 @@ def test_training_writes_policy_and_curve(trained):
     assert np.all(w.obs_std > 0) and np.any(w.obs_mean != 0), "the normalizer should have seen data"
 
 
+@pytest.mark.slow
 def test_training_is_deterministic_for_a_seed(trained, tmp_path, cfg):
     out, _, _ = trained
     train(tmp_path, cfg, preset("cpu-tiny"), seed=SEED, log=lambda s: None)

@@ -162,6 +162,7 @@ def test_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(arrays, traine
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree_util.tree_leaves(trainer.state["params"]))
 
 
+@pytest.mark.slow
 def test_two_devices_give_the_same_loss_as_one():
     script = Path(__file__).with_name("two_device_loss.py")
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}

@@ -37,6 +37,7 @@ def test_float32_gradients_are_finite_and_nonzero(grad_f32, start, request):
     assert np.abs(g).max() > 1e-4
 
 
+@pytest.mark.slow
 def test_float64_gradient_matches_central_differences():
     """Runs in a subprocess: float64 needs jax_enable_x64 before JAX starts."""
     script = Path(__file__).with_name("x64_gradcheck.py")

@@ -12,15 +12,7 @@ from dynaflow_drake.montecarlo.runner import RESULTS
 from dynaflow_drake.montecarlo.spec import parse_spec
 from dynaflow_drake.robot.config import REPO_ROOT
 
-HOLD = """description: hold pose under pushes
-duration: 1.0
-failure: push
-robot: !MujocoGo1 {}
-controller: !HoldPose {}
-commands:
-- {start_time: 0.0, gait: trot, velocity: [0.0, 0.0, 0.0]}
-plots: false
-"""
+HOLD = (Path(__file__).parent / "data" / "hold_under_pushes.yaml").read_text()
 STRONG = "seed: 3\npush: {magnitude: [0, 300], start_time: [0.2, 0.4], duration: [0.3, 0.3]}\n"
 TINY_DYNAFLOW = {"method": "dynaflow", "model": "small", "batch_size": 8, "steps": 2, "log_every": 1, "checkpoint_every": 2}
 

@@ -5,6 +5,7 @@ Every batched rollout here has N trials, so the MJX step and the sampler compile
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,22 +14,14 @@ from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.cli import main
 from dynaflow_drake.montecarlo import batched
 from dynaflow_drake.montecarlo.runner import RESULTS
-from dynaflow_drake.montecarlo.spec import HOLD_POSE, Config, Push
+from dynaflow_drake.montecarlo.spec import HOLD_POSE, Config
+from dynaflow_drake.systems.disturbances import PushSpec
 from dynaflow_drake.robot.config import REPO_ROOT
 
 N = 16
 SCENARIO = REPO_ROOT / "scenarios" / "push_recovery.yaml"
 CKPT = str((REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1").resolve())
-HOLD = """description: hold pose under pushes
-duration: 1.0
-failure: push
-robot: !MujocoGo1 {}
-controller: !HoldPose {}
-commands:
-- {start_time: 0.0, gait: trot, velocity: [0.0, 0.0, 0.0]}
-plots: false
-visualization: {replay_html: false}
-"""
+HOLD = (Path(__file__).parent / "data" / "hold_under_pushes.yaml").read_text()
 # Pushes that topple about half of the shipped planner's trials in 2 s (push_recovery.yaml, 1 m/s trot).
 SPEC = (f"seed: 1\npush: {{magnitude: [0, 150], start_time: [0.5, 1.0], duration: [0.2, 0.2]}}\n"
         f"methods: {{dynaflow: {CKPT}}}\n")
@@ -51,7 +44,7 @@ def _records(out):
 def test_hold_pose_pushes_match_drake_tick_by_tick():
     scenario = sc.load_scenario(scenario_text=HOLD)
     config = Config(HOLD_POSE, None, None, None)
-    pushes = [Push(0.2, 0.3, float(m), float(d)) for m, d in zip(np.linspace(0, 300, N), np.arange(N) * 22.5)]
+    pushes = [PushSpec(0.2, 0.3, float(m), float(d)) for m, d in zip(np.linspace(0, 300, N), np.arange(N) * 22.5)]
     r = batched.rollout_cell(scenario, config, pushes, list(range(N)))
     traces = {}
     for b in (0, 3, 8, 15):
@@ -71,7 +64,7 @@ def test_dynaflow_actions_and_trace_match_drake_with_latency():
     scenario = sc.load_scenario(SCENARIO, overrides=["duration=1.5", "controller.latency_ticks=1"])
     scenario.visualization.replay_html = False
     config = Config("dynaflow", CKPT, 3, 1)
-    pushes, seeds = [Push(1.0, 0.1, 0.0, 0.0)] * N, [7 * b + 1 for b in range(N)]
+    pushes, seeds = [PushSpec(1.0, 0.1, 0.0, 0.0)] * N, [7 * b + 1 for b in range(N)]
     r = batched.rollout_cell(scenario, config, pushes, seeds)
     assert r.survived.all() and r.states.shape[1] == 76
     assert np.abs(r.actions[0] - r.actions[1]).max() > 1e-2  # each trial has its own planner noise

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -15,15 +16,7 @@ from dynaflow_drake.montecarlo.run import run_montecarlo  # noqa: E402
 from dynaflow_drake.montecarlo.runner import RESULTS  # noqa: E402
 from dynaflow_drake.robot.config import REPO_ROOT  # noqa: E402
 
-HOLD = """description: hold pose under pushes
-duration: 1.0
-failure: push
-robot: !MujocoGo1 {}
-controller: !HoldPose {}
-commands:
-- {start_time: 0.0, gait: trot, velocity: [0.0, 0.0, 0.0]}
-plots: false
-"""
+HOLD = (Path(__file__).parent / "data" / "hold_under_pushes.yaml").read_text()
 # Strong pushes topple some trials; the payload sweep makes two points per trial (and the batched engine's plant step).
 SPEC = """seed: 3
 push: {magnitude: [0, 300], start_time: [0.2, 0.4], duration: [0.3, 0.3]}

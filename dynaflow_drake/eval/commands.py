@@ -64,7 +64,7 @@ def add_protocol_arguments(ev, windows: str = "held-out") -> None:
     ev.add_argument("--sae-damping", type=float, help="inverse-dynamics initial Levenberg-Marquardt damping (default: dynaflow_drake.eval.sae.DAMPING)")
     ev.add_argument("--sae-tol", type=float, help="inverse-dynamics projected-gradient tolerance (default: dynaflow_drake.eval.sae.TOL)")
     ev.add_argument("--sae-batch", type=int, default=4096,
-                    help="inverse-dynamics rows (transition x start) solved together; the default covers n*H = 256*16 per start")
+                    help="inverse-dynamics rows (transition x start) solved together on an accelerator (a CPU solves 32 at a time); the default covers n*H = 256*16 per start")
     ev.add_argument("--tracking", type=int, default=4, metavar="K", help="plans per entry tracked in simulation (0: skip)")
     ev.add_argument("--allow-dataset-mismatch", action="store_true",
                     help="evaluate checkpoints trained on another dataset (recorded; their held-out split is then not held out)")

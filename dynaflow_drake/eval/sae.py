@@ -126,7 +126,7 @@ def solve_inverse_dynamics(cfg: Go1Config, x, x_next, iterations: int = ITERATIO
     """Best one-step actions u (B, 12) and residuals |x_next - f(x, u)| (B,) for transitions x, x_next (B, 37) or (37,).
 
     The B * (1 + restarts) problems are solved in chunks of `batch` rows (rounded up to a multiple of
-    SUB_BATCH; the last chunk padded), so any B compiles one shape. The box is intersected with the
+    SUB_BATCH; on a CPU always SUB_BATCH; the last chunk padded), so any B compiles one shape. The box is intersected with the
     actions whose targets stay within the joint limits (the dynamics are the same beyond, since
     targets are clipped there).
     """
@@ -147,7 +147,8 @@ def solve_inverse_dynamics(cfg: Go1Config, x, x_next, iterations: int = ITERATIO
     starts = starts.reshape(-1, len(lower))
     xs_all, xn_all = np.tile(x, (restarts + 1, 1)), np.tile(x_next, (restarts + 1, 1))
     rows = starts.shape[0]
-    chunk = -(-min(batch, rows) // SUB_BATCH) * SUB_BATCH
+    # on a CPU the rows run SUB_BATCH at a time anyway: solving in SUB_BATCH chunks gives every caller one compiled shape
+    chunk = SUB_BATCH if jax.default_backend() == "cpu" else -(-min(batch, rows) // SUB_BATCH) * SUB_BATCH
     with one_blas_thread():
         u, r = in_padded_batches(run, (xs_all, xn_all, starts), chunk, progress, "inverse dynamics", dtype)
     u, r = u.reshape(restarts + 1, n, -1), r.reshape(restarts + 1, n)

@@ -36,6 +36,9 @@ from dynaflow_drake.physics.model import model_hash
 from dynaflow_drake.robot.config import GO1, Go1Config
 
 NORMALIZER_WINDOWS = 20_000
+# Config keys that only the training loop reads: runs that differ in these alone share one compiled update.
+LOOP_ONLY_KEYS = ("steps", "log_every", "checkpoint_every", "seed", "held_out_fraction")
+_UPDATES: dict = {}  # the jitted update of each setup (tracing Φ's gradient costs ~20 s on a CPU, per Trainer)
 
 
 class NonFiniteError(RuntimeError):
@@ -118,7 +121,18 @@ class Trainer:
         return int(self.state["step"])
 
     def compiled_step(self):
-        """The jitted update: sample a batch on device, shard it over the mesh, Adam + EMA."""
+        """The jitted update: sample a batch on device, shard it over the mesh, Adam + EMA. Trainers of the same
+        setup (network, loss, optimizer, normalizers, robot, devices) get the same function, so JAX traces it once."""
+        key = json.dumps([{k: v for k, v in self.config.to_dict().items() if k not in LOOP_ONLY_KEYS},
+                          self.model.robot.to_dict(), self.model.state_norm.to_dict(), self.model.cond_norm.to_dict(),
+                          [d.id for d in self.mesh.devices.flat]], sort_keys=True, default=str)
+        if key not in _UPDATES:
+            if len(_UPDATES) >= 4:  # a few setups per process at most (tests, benches); drop the oldest
+                _UPDATES.pop(next(iter(_UPDATES)))
+            _UPDATES[key] = self._build_update()
+        return _UPDATES[key]
+
+    def _build_update(self):
         model, config, mesh = self.model, self.config, self.mesh
         weights = jnp.asarray(config.weights())
         optimizer = _optimizer(config)

@@ -168,8 +168,8 @@ class _Responder:
 def bench_watchdog(trials: int) -> dict:
     """How long after the watchdog gap (default 10 ms) the link decides damping and the robot receives it.
 
-    The responder stops answering; L is the arrival of the last state before the first damping packet
-    (a reply still in flight may arrive after the trip; it does not count), E the cycle at which the
+    The responder stops answering; L is the arrival of the last state read before the trip (a reply still
+    in flight, or one read late by a stalled host, may arrive after the trip; it does not count), E the cycle at which the
     safety layer latched STALE_STATE, D the first damping packet's arrival at the responder.
     """
     detect, on_wire = [], []
@@ -198,9 +198,9 @@ def bench_watchdog(trials: int) -> dict:
             if servo_seen and damping:
                 break
         trips = [t for t, name, _ in link.safety.events if name == "STALE_STATE"]
-        if not servo_seen or not trips or not (arrivals < t_recv).any():
+        if not servo_seen or not trips or not (arrivals < trips[0]).any():
             continue
-        last = arrivals[arrivals < t_recv].max()
+        last = arrivals[arrivals < trips[0]].max()  # a state read after the trip (a stalled host) does not count
         detect.append((trips[0] - last - gap) * 1e6)
         on_wire.append((t_recv - last - gap) * 1e6)
     return {"gap_ms": gap * 1e3, "cycle_ms": period * 1e3, "trials": trials, "measured": len(detect),

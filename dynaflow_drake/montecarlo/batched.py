@@ -32,7 +32,7 @@ from dynaflow_drake.control.receding_horizon import RecedingHorizon
 from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.montecarlo.runner import make_record, trial_extra, trial_scenario
-from dynaflow_drake.montecarlo.spec import Config, Point, Push, Spec
+from dynaflow_drake.montecarlo.spec import Config, Point, Spec
 from dynaflow_drake.physics.model import load_model
 from dynaflow_drake.physics.mjx_rollout import get_physics, jitted_step
 from dynaflow_drake.robot import state as S
@@ -41,7 +41,7 @@ from dynaflow_drake.robot.failure import failure_limits
 from dynaflow_drake.composition.station import Disturbances, command_segments, initial_state, realize_disturbances
 from dynaflow_drake.systems import disturbances as dist
 from dynaflow_drake.systems.command_source import command_at
-from dynaflow_drake.systems.disturbances import PushDisturbance
+from dynaflow_drake.systems.disturbances import PushDisturbance, PushSpec
 from dynaflow_drake.systems.planner_system import plan_key
 from dynaflow_drake.composition.runner import PROGRESS_STEPS
 from dynaflow_drake.flow.checkpoint import load_checkpoint
@@ -182,7 +182,7 @@ def stop_checks(duration: float, control_dt: float) -> dict[int, float]:
     return checks
 
 
-def rollout_cell(scenario: sc.Scenario, config: Config, pushes: list[Push], seeds: list[int],
+def rollout_cell(scenario: sc.Scenario, config: Config, pushes: list[PushSpec], seeds: list[int],
                  progress: bool = False) -> Rollout:
     """Simulate one cell's trials (push i and planner seed i per trial) together and judge them."""
     trials = [trial_scenario(scenario, config, p, s) for p, s in zip(pushes, seeds)]

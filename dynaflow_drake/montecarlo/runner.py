@@ -25,7 +25,8 @@ from dynaflow_drake.composition.runner import simulate, summarize
 from dynaflow_drake.composition.station import build_diagram, load_scenario_planner
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_json_atomic
-from dynaflow_drake.montecarlo.spec import Config, Point, Push, Spec
+from dynaflow_drake.montecarlo.spec import Config, Point, Spec
+from dynaflow_drake.systems.disturbances import PushSpec
 
 RESULTS = "results.jsonl"
 META = "meta.json"
@@ -98,7 +99,7 @@ def trial_extra(spec: Spec, point: Point) -> tuple:
     return tuple(spec.disturbances) + (() if point.entry is None else (point.entry,))
 
 
-def trial_scenario(scenario, config: Config, push: Push | None, seed: int, extra: Sequence = ()):
+def trial_scenario(scenario, config: Config, push: PushSpec | None, seed: int, extra: Sequence = ()):
     """The scenario of one trial, validated: random_seed `seed`; disturbances: the scenario's, the push (None:
     none), then `extra`; for a planner config its checkpoint, flow_steps, actions_per_plan and latency_ticks."""
     pushes = [*scenario.disturbances] + ([] if push is None else [sc.Push(**push._asdict())]) + list(extra)
@@ -113,7 +114,7 @@ def trial_scenario(scenario, config: Config, push: Push | None, seed: int, extra
     return s
 
 
-def make_record(config: Config, point: Point, i: int, push: Push, seed: int, survived, fall_time, base_height_min,
+def make_record(config: Config, point: Point, i: int, push: PushSpec, seed: int, survived, fall_time, base_height_min,
                 distance, wall_s: float, backend: str | None = None) -> dict:
     """One results.jsonl record (`backend` only for the batched engine's)."""
     r = {"method": config.method, "cell": config.cell, "point": point.label, "trial": i, "config": dataclasses.asdict(config),

@@ -28,7 +28,6 @@ from dynaflow_drake.systems.disturbances import PushSpec, sample_push
 
 METHODS = ("dynaflow", "sa")  # "sa": SA-Rollout (the planner's action channels executed by the plant)
 HOLD_POSE = "hold_pose"  # the single "method" of a !HoldPose scenario (no planner, no grid)
-Push = PushSpec  # one drawn push (the Drake side's type)
 
 
 # ------------------------------------------------------------------------- the file's schema
@@ -126,7 +125,7 @@ class Spec:
     disturbances: tuple = ()
     sweeps: tuple = ()
 
-    def draw_push(self, i: int) -> Push:
+    def draw_push(self, i: int) -> PushSpec:
         """Push of trial i: a function of (seed, i) only."""
         return sample_push(np.random.default_rng([self.seed, i]), **self.push)
 
@@ -190,7 +189,7 @@ def parse_spec(raw, source: str, horizon: int = GO1.horizon, need_methods: bool 
         raw = {k: None if k in _SECTIONS and not v else v for k, v in raw.items()}
     check(raw, SpecFile, "", source, scalars=PLAIN)
     f = SpecFile(**{k: v for k, v in raw.items() if not str(k).startswith("_")})  # root `_` keys hold YAML anchors
-    push = dataclasses.asdict(PushRanges(**(f.push or {})))
+    push = {k: [float(x) for x in r] for k, r in dataclasses.asdict(PushRanges(**(f.push or {}))).items()}
     for key, r in push.items():
         if len(r) != 2 or not all(math.isfinite(x) for x in r) or r[0] > r[1] or (key != "direction_deg" and r[0] < 0):
             fail(f"push.{key}", f"expected [min, max] with 0 <= min <= max, got {r!r}")
@@ -210,8 +209,7 @@ def parse_spec(raw, source: str, horizon: int = GO1.horizon, need_methods: bool 
         fail("methods", f"expected at least one of {list(METHODS)} with a checkpoint path")
     disturbances = tuple(sc.parse_disturbance(d, source, f"disturbances[{i}]") for i, d in enumerate(f.disturbances or ()))
     sweeps = _sweeps(f.sweeps or {}, source, fail)
-    ranges = {k: [float(a), float(b)] for k, (a, b) in push.items()}
-    return Spec(f.trials, f.seed, ranges, apc, fs, dict(methods), lat, disturbances, sweeps)
+    return Spec(f.trials, f.seed, push, apc, fs, dict(methods), lat, disturbances, sweeps)
 
 
 def _sweeps(v: dict, source: str, fail) -> tuple:
