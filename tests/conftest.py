@@ -26,8 +26,6 @@ def home(cfg):
     return keyframe_state(cfg)
 
 
-
-
 @pytest.fixture(scope="session")
 def mid_stride(cfg, home):
     """A state in motion with the front-right foot in the air: 6 steps of a trot-like swing from home."""
