@@ -93,7 +93,8 @@ def test_train_id_refuses_state_only_data_in_one_line(random_action_dataset, tmp
     assert "needs actions" in err and len(err.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("kind, has_actions", [("vanilla", False), ("projection", False), ("tracker", True), ("guidance", False)])
+@pytest.mark.parametrize("kind, has_actions", [("vanilla", False), ("projection", False), ("tracker", True),
+                                              pytest.param("guidance", False, marks=pytest.mark.slow)])
 def test_each_method_samples_with_the_right_shapes(vanilla, ctx, windows, kind, has_actions):
     sampler = Sampler(kind, MethodSpec(kind, vanilla, "Vanilla"), ctx)
     states, actions = sampler.sample(windows["x0"], windows["cond"], 0)
@@ -105,6 +106,7 @@ def test_each_method_samples_with_the_right_shapes(vanilla, ctx, windows, kind, 
     assert sampler.describe()["kind"] == kind
 
 
+@pytest.mark.slow
 def test_guidance_with_scale_zero_is_vanilla_and_a_small_step_lowers_the_objective(cfg, vanilla, ctx, windows):
     van = Sampler("Vanilla", MethodSpec("vanilla", vanilla, "Vanilla"), ctx)
     guided = Sampler("Guidance", MethodSpec("guidance", vanilla, "Vanilla", {"scale": 0.0}), ctx)

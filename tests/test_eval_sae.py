@@ -10,8 +10,7 @@ import pytest
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.report import admissibility
-from dynaflow_drake.eval.sae import solve_inverse_dynamics
-from dynaflow_drake.physics.mjx_rollout import jitted_step
+from dynaflow_drake.eval.sae import reached_states, solve_inverse_dynamics
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 
@@ -59,9 +58,8 @@ def solved(cfg, transitions):
 
 def test_data_transitions_are_feasible_under_phi(cfg, transitions, solved):
     x, u, x_next = transitions
-    # The true actions reach the data's next states (same batch shape as the solver's check: one compile).
-    reps = len(solved["x"]) // len(x)
-    reached = np.asarray(jitted_step(cfg)(np.tile(x, (reps, 1)).astype(np.float32), np.tile(u, (reps, 1)).astype(np.float32)))[: len(x)]
+    # The true actions reach the data's next states (f in the solver's chunks, as admissibility evaluates it: one compile).
+    reached = reached_states(cfg, x, u)
     assert np.linalg.norm(reached - x_next, axis=1).max() < SAE_PRECISION
 
 

@@ -46,6 +46,7 @@ def evaluated(random_action_dataset, checkpoints, tmp_path_factory):
     return rc, out, json.loads((out / "results.json").read_text())
 
 
+@pytest.mark.slow
 def test_evaluate_writes_results_for_every_entry(evaluated):
     rc, _, results = evaluated
     assert rc == 0
@@ -64,6 +65,7 @@ def test_evaluate_writes_results_for_every_entry(evaluated):
         assert e["tracking"]["runs"] == TRACK and 0 <= e["tracking"]["survival_mean"] <= 1
 
 
+@pytest.mark.slow
 def test_protocol_records_checkpoints_seeds_and_solver(evaluated, random_action_dataset, checkpoints):
     _, _, results = evaluated
     p = results["protocol"]
@@ -78,6 +80,7 @@ def test_protocol_records_checkpoints_seeds_and_solver(evaluated, random_action_
     assert p["tracking"]["failure"] == {"min_height": 0.2, "min_up_z": 0.5}
 
 
+@pytest.mark.slow
 def test_feasible_entries_have_lower_sae_than_predicted_states(evaluated):
     """DynaFlow and SA-Rollout are Φ rollouts; the barely trained Vanilla and SA-State predict near-mean states."""
     e = evaluated[2]["entries"]
@@ -85,6 +88,7 @@ def test_feasible_entries_have_lower_sae_than_predicted_states(evaluated):
     assert min(e["Vanilla"]["sae"]["median"], e["SA-State"]["sae"]["median"]) > 2 * feasible, {k: v["sae"]["median"] for k, v in e.items()}
 
 
+@pytest.mark.slow
 def test_rollout_entries_are_phi_of_their_actions_and_tre_compares_with_the_reference(cfg, evaluated):
     _, out, results = evaluated
     sim = MujocoRollout(cfg)
@@ -104,6 +108,7 @@ def test_rollout_entries_are_phi_of_their_actions_and_tre_compares_with_the_refe
         assert z["DynaFlow/states"].shape == (N, results["protocol"]["horizon"], 37)
 
 
+@pytest.mark.slow
 def test_box_plot_and_tracking_plot_are_pngs(evaluated):
     _, out, _ = evaluated
     for name in ("sae_tre.png", "tracking.png"):
@@ -121,6 +126,7 @@ def test_bad_checkpoint_specs_are_one_line_errors(random_action_dataset, tmp_pat
     assert rc == 2 and "not a checkpoint" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_checkpoints_of_another_dataset_are_refused(random_action_dataset, checkpoints, tmp_path, capsys):
     path, ds = random_action_dataset
     other = tmp_path / "other.npz"
@@ -130,6 +136,7 @@ def test_checkpoints_of_another_dataset_are_refused(random_action_dataset, check
     assert rc == 2 and "--allow-dataset-mismatch" in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_tracking_marks_failures_and_stops_there(cfg, home, evaluated):
     """Upside-down starts fail at the first step (NaN afterwards); upright ones holding home survive."""
     from dynaflow_drake.eval.tracking import survival_summary, track

@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("brax")
 
 from dynaflow_drake.expert import observations as O  # noqa: E402
+from dynaflow_drake.eval.sae import reached_states  # noqa: E402
 from dynaflow_drake.expert.env import EnvConfig, Go1GaitEnv, RewardWeights, reward_terms, wrap_for_training  # noqa: E402
 from dynaflow_drake.physics.mjx_rollout import jitted_rollout  # noqa: E402
 from dynaflow_drake.robot import state as S  # noqa: E402
@@ -50,7 +51,7 @@ def test_env_step_is_phi(cfg, mid_stride, env_rollout):
     U_phi = jnp.asarray(np.clip(U, -1, 1))
     # Step by step: Φ applied to each env state gives the next env state (the env clips actions to [-1, 1]).
     X_prev = jnp.asarray(np.concatenate([mid_stride[None], X_env[:-1]]), jnp.float32)
-    X_one = np.asarray(jitted_rollout(cfg)(X_prev, U_phi[:, None]))[:, 0]
+    X_one = reached_states(cfg, X_prev, U_phi)  # f in the SAE solver's chunks: a compile the suite shares
     # Whole trajectory: the same, up to float32 rounding amplified over H contact steps.
     X_phi = np.asarray(jitted_rollout(cfg, batched=False)(jnp.asarray(mid_stride, jnp.float32), U_phi))
     assert X_env.shape == X_phi.shape == X_one.shape == (H, 37)
@@ -104,18 +105,23 @@ def test_contact_schedule_reward_prefers_matching_contacts(cfg, env, mid_stride,
     """mid_stride has FR and RL in the air: a trot phase with that diagonal in swing beats the opposite phase."""
     spec, e = env.spec, EnvConfig()
     trot = jnp.asarray(spec.gaits.index("trot"))
-    feet = O.get_foot_kinematics(cfg).positions(jnp.asarray(mid_stride, jnp.float32))
-    info = {"command": jnp.zeros(3), "gait": trot, "last_action": jnp.zeros(12), "feet": feet}
     x, u = jnp.asarray(home, jnp.float32), jnp.zeros(12)
     x1 = jnp.asarray(mid_stride, jnp.float32)
+
+    @jax.jit  # one compile for both phases (eager, every op would compile on its own)
+    def terms(phase):
+        feet = O.get_foot_kinematics(cfg).positions(x1)
+        info = {"command": jnp.zeros(3), "gait": trot, "last_action": jnp.zeros(12), "feet": feet}
+        return reward_terms(cfg, spec, e, x, u, x1, info, feet, phase)
+
     swing = 0.5 * (1 + spec.duty)  # FR/RL mid-swing, FL/RR mid-stance
-    match = reward_terms(cfg, spec, e, x, u, x1, info, feet, jnp.asarray(swing))
-    other = reward_terms(cfg, spec, e, x, u, x1, info, feet, jnp.asarray(swing - 0.5))
+    match, other = terms(jnp.asarray(swing)), terms(jnp.asarray(swing - 0.5))
     assert float(match["contact_match"]) == 1.0
     assert float(other["contact_match"]) == 0.0
     assert float(match["foot_height"]) > float(other["foot_height"])
 
 
+@pytest.mark.slow
 def test_fall_ends_episode_and_reset_samples_a_new_one(cfg, env, home):
     wrapped = wrap_for_training(env, episode_length=50)
     keys = jax.random.split(jax.random.PRNGKey(0), 2)

@@ -79,6 +79,7 @@ class HoldExpert:
         return {"t": carry["t"] + 1}, jnp.zeros((x.shape[0], 12), x.dtype)
 
 
+@pytest.mark.slow
 def test_evaluate_a_standing_expert(cfg):
     ec = EvalConfig(episodes_per_gait=8, seconds=1.0, transient_s=0.2)
     report = evaluate(HoldExpert(), cfg, ec, log=lambda s: None)
@@ -102,6 +103,7 @@ def test_eval_config_and_cli_reject_bad_input(tmp_path, capsys):
     assert "not found" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_shipped_policy_walks_both_gaits(cfg):
     """The policy under models/expert/ still loads on the current conventions and trots and bounds on Φ."""
     from dynaflow_drake.expert.commands import SHIPPED_POLICY

@@ -30,6 +30,7 @@ def trained(tmp_path_factory, cfg):
     return out, summary, lines
 
 
+@pytest.mark.slow
 def test_training_writes_policy_and_curve(trained):
     out, summary, lines = trained
     tiny = preset("cpu-tiny")
@@ -79,6 +80,7 @@ print(json.dumps({"name": e.name, "gaits": list(e.gaits), "U": jax.device_get(U)
 """
 
 
+@pytest.mark.slow
 def test_policy_loads_and_acts_without_brax(trained, cfg):
     out, _, _ = trained
     res = subprocess.run([sys.executable, "-c", LOAD_WITHOUT_BRAX, str(out)], capture_output=True, text=True,
@@ -94,6 +96,7 @@ def test_policy_loads_and_acts_without_brax(trained, cfg):
     np.testing.assert_allclose(np.mod(np.asarray(r["phase0"]) + 4 * freq * cfg.control_dt, 1.0), r["phase4"], atol=1e-5)
 
 
+@pytest.mark.slow
 def test_policy_matches_brax_deterministic_action(trained):
     from brax.training.acme import running_statistics, specs
     from brax.training.agents.ppo import networks as ppo_networks
@@ -120,6 +123,7 @@ def test_policy_matches_brax_deterministic_action(trained):
     np.testing.assert_allclose(got, want, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_load_rejects_other_conventions_and_bad_files(trained, tmp_path, cfg):
     out, _, _ = trained
     with pytest.raises(UserInputError, match="conventions"):

@@ -27,6 +27,7 @@ def grad_f32(cfg):
     return jax.jit(jax.grad(lambda x0, U: _loss(phys, x0, U), argnums=1))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("start", ["home", "mid_stride"])
 def test_float32_gradients_are_finite_and_nonzero(grad_f32, start, request):
     x0 = jnp.asarray(request.getfixturevalue(start), jnp.float32)

@@ -40,6 +40,7 @@ def test_committed_without_outputs(path):
     assert all(not c.outputs and c.execution_count is None for c in code), f"{path.name}: strip its outputs before committing"
 
 
+@pytest.mark.slow
 def test_quickstart(tmp_path, monkeypatch):
     nb = _execute("quickstart.ipynb", tmp_path, monkeypatch)
     text = _text(nb)
@@ -51,6 +52,7 @@ def test_quickstart(tmp_path, monkeypatch):
     assert (tmp_path / "mc" / "summary.json").is_file() and "dynaflow" in text
 
 
+@pytest.mark.slow
 def test_push_recovery(tmp_path, monkeypatch):
     nb = _execute("push_recovery.ipynb", tmp_path, monkeypatch)
     text = _text(nb)

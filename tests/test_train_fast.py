@@ -29,6 +29,7 @@ def test_fast_presets_build(name):
         assert config.network_dtype == "bfloat16"
 
 
+@pytest.mark.slow
 def test_fast_recipe_trains_and_its_checkpoint_plans(arrays, home, tmp_path):
     config = TrainConfig.from_dict({**FAST_PRESETS["command-fast"], **TINY})
     trainer = Trainer.create(config, arrays)

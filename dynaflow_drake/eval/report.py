@@ -12,9 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dynaflow_drake.eval.sae import solve_inverse_dynamics
+from dynaflow_drake.eval.sae import reached_states, solve_inverse_dynamics
 from dynaflow_drake.io import png_bytes, write_bytes_atomic, write_json_atomic
-from dynaflow_drake.physics.mjx_rollout import jitted_step
 from dynaflow_drake.robot import state as S
 
 QUARTILES = (25, 50, 75)
@@ -45,7 +44,7 @@ def admissibility(cfg, x0, states, batch: int, **solver_kwargs) -> tuple[np.ndar
     nxt = states.reshape(-1, S.STATE_DIM)
     u, _ = solve_inverse_dynamics(cfg, prev, nxt, batch=batch, **solver_kwargs)
     # SAE and its groups from one evaluation of f at ID (the solver's own residual differs by float32 rounding).
-    reached = np.asarray(jitted_step(cfg, solver_kwargs.get("precision", "float32"))(prev, u))
+    reached = reached_states(cfg, prev, u, solver_kwargs.get("precision", "float32"), batch)
     residual = (nxt - reached).reshape(n, H, S.STATE_DIM)
     sae = np.linalg.norm(residual, axis=-1)
     return sae, {g: np.linalg.norm(residual[..., sl], axis=-1) for g, sl in S.GROUPS.items()}

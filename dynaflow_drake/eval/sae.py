@@ -46,7 +46,7 @@ import numpy as np
 
 from dynaflow_drake.batching import SUB_BATCH, in_padded_batches, one_blas_thread
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.physics.mjx_rollout import get_physics
+from dynaflow_drake.physics.mjx_rollout import get_physics, jitted_step
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
@@ -146,15 +146,28 @@ def solve_inverse_dynamics(cfg: Go1Config, x, x_next, iterations: int = ITERATIO
     starts = np.concatenate([warm[None], _screened_starts(cfg, x, x_next, restarts, candidates, seed, lower, upper)])
     starts = starts.reshape(-1, len(lower))
     xs_all, xn_all = np.tile(x, (restarts + 1, 1)), np.tile(x_next, (restarts + 1, 1))
-    rows = starts.shape[0]
-    # on a CPU the rows run SUB_BATCH at a time anyway: solving in SUB_BATCH chunks gives every caller one compiled shape
-    chunk = SUB_BATCH if jax.default_backend() == "cpu" else -(-min(batch, rows) // SUB_BATCH) * SUB_BATCH
     with one_blas_thread():
-        u, r = in_padded_batches(run, (xs_all, xn_all, starts), chunk, progress, "inverse dynamics", dtype)
+        u, r = in_padded_batches(run, (xs_all, xn_all, starts), _chunk_rows(batch, starts.shape[0]), progress,
+                                 "inverse dynamics", dtype)
     u, r = u.reshape(restarts + 1, n, -1), r.reshape(restarts + 1, n)
     best = np.argmin(r, axis=0)
     u, r = u[best, np.arange(n)], r[best, np.arange(n)]
     return (u[0], r[0]) if single else (u, r)
+
+
+def _chunk_rows(batch: int, rows: int) -> int:
+    """Rows per compiled call: on a CPU always SUB_BATCH (the rows run SUB_BATCH at a time anyway, and every caller
+    then shares one compiled shape); on an accelerator `batch`, at most `rows`, rounded up to a multiple of SUB_BATCH."""
+    if jax.default_backend() == "cpu":
+        return SUB_BATCH
+    return -(-min(batch, rows) // SUB_BATCH) * SUB_BATCH
+
+
+def reached_states(cfg: Go1Config, x, u, precision: str = "float32", batch: int = BATCH) -> np.ndarray:
+    """f(x, u) (B, 37) for x (B, 37), u (B, 12), in the solver's chunks (one compiled shape beside the solver's)."""
+    x, u = np.asarray(x), np.asarray(u)
+    step = jitted_step(cfg, precision)
+    return in_padded_batches(step, (x, u), _chunk_rows(batch, x.shape[0]), dtype=get_physics(cfg, precision).dtype)
 
 
 def _screened_starts(cfg: Go1Config, x, x_next, k: int, candidates: int, seed: int, lower, upper) -> np.ndarray:

@@ -13,8 +13,7 @@ from tqdm import tqdm
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.report import save_figure
-from dynaflow_drake.eval.sae import solve_inverse_dynamics
-from dynaflow_drake.physics.mjx_rollout import jitted_step
+from dynaflow_drake.eval.sae import reached_states, solve_inverse_dynamics
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
@@ -32,14 +31,14 @@ def track(cfg: Go1Config, x0, plans, progress: bool = False, **solver_kwargs) ->
     if plans.ndim != 3 or plans.shape[0] != x0.shape[0] or plans.shape[-1] != S.STATE_DIM:
         raise UserInputError(f"plans: expected shape ({x0.shape[0]}, H, 37), got {plans.shape}")
     B, H = plans.shape[:2]
-    step = jitted_step(cfg, solver_kwargs.get("precision", "float32"))
+    precision = solver_kwargs.get("precision", "float32")
     states = np.full((B, H, S.STATE_DIM), np.nan)
     actions = np.full((B, H, S.ACTION_DIM), np.nan)
     failed_at = np.full(B, -1)
     x = x0
     for i in tqdm(range(H), desc="tracking", unit="step", disable=not progress):
         u, _ = solve_inverse_dynamics(cfg, x, plans[:, i], batch=B, **solver_kwargs)
-        x = np.asarray(step(x, u), np.float64)
+        x = np.asarray(reached_states(cfg, x, u, precision, B), np.float64)
         alive = failed_at < 0
         states[alive, i], actions[alive, i] = x[alive], u[alive]
         failed_at[alive & S.failed(x, cfg.fail_height_tracking, cfg.fail_min_up_z)] = i
