@@ -93,6 +93,16 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     assert push[0].controller.planner.checkpoint == ck and push[0].controller.actions_per_plan == 5
     assert isinstance(corridor[0].controller, sc.OpenLoopChain) and corridor[0].controller.num_actions == 450
     assert corridor[0].controller.planner.checkpoint == ck and corridor[0].corridor.width == 1.0
+    faster = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(3))
+    assert faster[0].controller.actions_per_plan == 3 and G.controller() == G.CONTROLLER
+
+
+def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
+    args = ["benchmark", "closed-loop", "--checkpoint", f"D={SMALL}", "--grid", "quick", "--out", str(tmp_path / "o")]
+    assert main(args + ["--actions-per-plan", "17"]) == 2
+    err = capsys.readouterr().err
+    assert "--actions-per-plan: expected 1..16 control ticks per plan, got 17" in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("arg,expected", [
@@ -120,6 +130,7 @@ def test_tiny_grid_writes_results_and_backends_agree(tmp_path):
     assert len(saved["trials"]) == 4 and saved["protocol"]["seeds"] == [0, 1]
     assert saved["protocol"]["checkpoints"][0]["step"] == json.loads((SMALL / "checkpoint.json").read_text())["step"] and len(saved["protocol"]["checkpoints"][0]["sha256"]) == 64
     assert "| trot vx=0.5 wz=+0.3 | small | 2/2 | – | 1.64 |" in (out / "table.md").read_text()  # 2 x 41 ticks
+    assert "Controller: 5 control ticks per plan (10 Hz replanning), 1 flow step(s)" in (out / "table.md").read_text()
     assert (out / "speed.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for b, d in zip(results["batched"]["trials"], results["drake"]["trials"]):
         assert (b["cell"], b["seed"], b["survived"], b["counted_ticks"]) == (d["cell"], d["seed"], d["survived"], d["counted_ticks"])

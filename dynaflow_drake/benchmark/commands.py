@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from dynaflow_drake.benchmark.grid import GRIDS, describe
+from dynaflow_drake.benchmark.grid import GRIDS, controller, describe
 from dynaflow_drake.eval.commands import parse_checkpoints
 
 def register(subparsers, bench) -> None:
@@ -21,6 +21,9 @@ def register(subparsers, bench) -> None:
                    help="batched: a cell's seeds as one JAX/MJX batch (default); drake: a Drake diagram per trial")
     c.add_argument("--grid", choices=tuple(GRIDS), default="full", help="which grid (default full; quick runs in a few "
                    "minutes on a 2-core CPU with the 10.3 M model)")
+    c.add_argument("--actions-per-plan", type=int, default=None, metavar="N",
+                   help="control ticks executed per plan in the tracking, switch and push cells (default 5: 10 Hz "
+                        "replanning, as the shipped scenarios; the corridor keeps its open loop)")
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     c.set_defaults(func=_closed_loop)
@@ -35,8 +38,9 @@ def register(subparsers, bench) -> None:
 def _closed_loop(args) -> int:
     from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark  # pydrake, JAX: only for this command
 
+    control = controller(args.actions_per_plan)
     checkpoints = load_checkpoints(parse_checkpoints(args.checkpoint))
-    results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress)
+    results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress, control)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"{len(results['trials'])} trials in {results['wall_s']:.1f} s; wrote {args.out}/results.json, table.md, speed.png")
     return 0

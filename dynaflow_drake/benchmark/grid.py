@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from dynaflow_drake.robot.config import REPO_ROOT
+from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.robot.config import REPO_ROOT, Go1Config
 
 CONTROLLER = {"actions_per_plan": 5, "latency_ticks": 0, "flow_steps": 1}  # 10 Hz replanning, as the shipped scenarios
 RAMP_S = 1.0  # the command ramps from standing over this long
@@ -101,8 +102,19 @@ def _file_scenario(cell: Cell, name: str):
     return s
 
 
-def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str) -> list:
-    """The cell's validated trial scenarios (one per seed) driven by the checkpoint; no replay, no plots."""
+def controller(actions_per_plan: int | None = None) -> dict:
+    """The benchmark's controller settings (CONTROLLER), with another replanning window if given."""
+    if actions_per_plan is None:
+        return dict(CONTROLLER)
+    horizon = Go1Config.horizon  # the plans' length (every shipped checkpoint's)
+    if not 1 <= actions_per_plan <= horizon:
+        raise UserInputError(f"--actions-per-plan: expected 1..{horizon} control ticks per plan, got {actions_per_plan}")
+    return {**CONTROLLER, "actions_per_plan": actions_per_plan}
+
+
+def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, control: dict = CONTROLLER) -> list:
+    """The cell's validated trial scenarios (one per seed) driven by the checkpoint under `control` (the corridor:
+    its file's own replanning); no replay, no plots."""
     from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
     from dynaflow_drake.montecarlo.batched import trial_scenario  # pydrake, JAX: not at CLI startup (the CLI imports this module)
 
@@ -113,13 +125,13 @@ def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str) -> lis
     base.visualization.replay_html, base.plots = False, False
     if cell.kind == "corridor":  # open loop: the chain's own planner settings, the benchmark's checkpoint
         base.controller.planner = dataclasses.replace(base.controller.planner, checkpoint=checkpoint,
-                                                      flow_steps=CONTROLLER["flow_steps"])
+                                                      flow_steps=control["flow_steps"])
         out = [dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)]
         for s in out:
             sc.validate(s, cfg=sc.robot_config(s))
         return out
-    base.controller = sc.DynaFlow(latency_ticks=CONTROLLER["latency_ticks"])
+    base.controller = sc.DynaFlow(latency_ticks=control["latency_ticks"])
     from dynaflow_drake.montecarlo.spec import Config  # pydrake (the scenario schema): not at CLI build time
 
-    config = Config(method, checkpoint, CONTROLLER["actions_per_plan"], CONTROLLER["flow_steps"])
+    config = Config(method, checkpoint, control["actions_per_plan"], control["flow_steps"])
     return [trial_scenario(base, config, None, seed) for seed in range(grid.seeds)]

@@ -14,7 +14,11 @@ def _f(v, fmt: str) -> str:
 def table_markdown(results: dict) -> str:
     """One row per (cell, checkpoint): survival, speed errors (mean / RMS), |drift|, contact score."""
     p = results["protocol"]
+    c = p["controller"]
     lines = [f"# Closed-loop benchmark: grid {p['grid']}, {len(p['seeds'])} seeds, backend {p['backend']}", "",
+             f"Controller: {c['actions_per_plan']} control ticks per plan ({1 / (c['actions_per_plan'] * p['control_dt']):.3g} Hz "
+             f"replanning), {c['flow_steps']} flow step(s), latency {c['latency_ticks']} ticks; the corridor cells run "
+             "their scenario's open-loop chain.", "",
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
              "and before a fall (mean / RMS; m/s, rad/s); measured: those ticks' total time over the seeds; fell at: "
              "mean fall time of the seeds that fell. Drift: mean |cross-track error| (m) against the commanded "

@@ -61,8 +61,10 @@ def load_checkpoints(named: dict[str, Path]) -> list[Checkpoint]:
     return out
 
 
-def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out: Path, progress: bool = True) -> dict:
-    """Run the grid for every checkpoint; write out/results.json, table.md, speed.png; return results.json's dict."""
+def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out: Path, progress: bool = True,
+                  control: dict = G.CONTROLLER) -> dict:
+    """Run the grid for every checkpoint under `control` (grid.controller()); write out/results.json, table.md,
+    speed.png; return results.json's dict."""
     if backend not in BACKENDS:
         raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
     t0 = time.perf_counter()
@@ -72,7 +74,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     for ck in checkpoints:
         for cell in cells:
             bar.set_postfix_str(f"{ck.name}: {cell.name}")
-            trials = G.trial_scenarios(cell, grid, ck.path, ck.method)
+            trials = G.trial_scenarios(cell, grid, ck.path, ck.method, control)
             batched = backend == "batched" and cell.kind != "corridor"
             outcomes = _run_batched(trials, progress) if batched else [_run_drake(t, planners) for t in trials]
             for trial, (X, extra) in zip(trials, outcomes):
@@ -87,7 +89,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     results = {
         "protocol": {
             "grid": grid.name, "grid_definition": dataclasses.asdict(grid), "cells": [dataclasses.asdict(c) for c in cells],
-            "seeds": list(range(grid.seeds)), "backend": backend, "controller": G.CONTROLLER,
+            "seeds": list(range(grid.seeds)), "backend": backend, "controller": dict(control),
             "control_dt": cfg.control_dt, "ramp_s": G.RAMP_S,
             "settle_s": grid.settle_s, "start": "the robot model's keyframe (standing)", "robot_model_hash": model_hash(cfg),
             "checkpoints": [dataclasses.asdict(ck) for ck in checkpoints], "machine": machine_info(),
