@@ -95,6 +95,9 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     assert corridor[0].controller.planner.checkpoint == ck and corridor[0].corridor.width == 1.0
     faster = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(3))
     assert faster[0].controller.actions_per_plan == 3 and G.controller() == G.CONTROLLER
+    ensembled = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(1, 4))
+    assert (ensembled[0].controller.actions_per_plan, ensembled[0].controller.ensemble_plans) == (1, 4)
+    assert push[0].controller.ensemble_plans == 1
 
 
 def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
@@ -102,6 +105,9 @@ def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
     assert main(args + ["--actions-per-plan", "17"]) == 2
     err = capsys.readouterr().err
     assert "--actions-per-plan: expected 1..16 control ticks per plan, got 17" in err and err.count("\n") == 1
+    assert main(args + ["--ensemble-plans", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--ensemble-plans: expected 1..16 plans averaged, got 0" in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
 
 

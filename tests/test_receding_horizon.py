@@ -69,3 +69,46 @@ def test_state_vector_round_trip_resumes_the_same_actions():
 def test_impossible_timing_is_a_user_error(apc, latency):
     with pytest.raises(UserInputError, match="latency_ticks <= actions_per_plan"):
         RecedingHorizon(1, 16, apc, latency)
+
+
+def test_ensemble_of_one_is_the_plain_core_bit_for_bit():
+    rng = np.random.default_rng(0)
+    plain, ens = RecedingHorizon(3, 16, 2, latency_ticks=1), RecedingHorizon(3, 16, 2, latency_ticks=1, ensemble_plans=1)
+    for k in range(30):
+        if plain.wants_plan(k):
+            actions, ok = rng.normal(size=(3, 16, 12)), rng.random(3) > 0.2
+            plain.submit(k, actions, ok)
+            ens.submit(k, actions, ok)
+        np.testing.assert_array_equal(plain.action(k), ens.action(k))
+
+
+def test_ensemble_averages_the_overlapping_plans_for_each_tick():
+    # Every tick plans; plan j (made at tick j) gives tick k the value 100 j + (k - j) + 1.
+    a = run(RecedingHorizon(1, 16, 1, ensemble_plans=3), 6)[:, 0]
+    # tick k averages plans max(0, k-2) .. k: mean of 100 j + k - j + 1
+    want = [np.mean([99 * j + k + 1 for j in range(max(0, k - 2), k + 1)]) for k in range(6)]
+    np.testing.assert_allclose(a, want)
+
+
+def test_ensemble_drops_plans_past_their_horizon_and_skips_unusable_ones():
+    # horizon 4, a plan every 2 ticks, 3 plans kept: the plan from 4 ticks ago no longer covers tick k.
+    core = RecedingHorizon(1, 4, 2, ensemble_plans=3)
+    a = run(core, 8, usable=lambda j: j != 2)[:, 0]
+    plan = lambda j, k: 100 * j + (k - 2 * j) + 1  # noqa: E731 — plan j's value at tick k
+    want = [plan(0, 0), plan(0, 1), np.mean([plan(0, 2), plan(1, 2)]), np.mean([plan(0, 3), plan(1, 3)]),
+            plan(1, 4), plan(1, 5), plan(3, 6), plan(3, 7)]  # plan 2 (tick 4) rejected
+    np.testing.assert_allclose(a, want)
+    assert core.hold_ticks.tolist() == [0]
+
+
+def test_ensemble_state_vector_round_trip():
+    core = RecedingHorizon(2, 16, 1, latency_ticks=1, ensemble_plans=4)
+    run(core, 9)
+    fresh = RecedingHorizon(2, 16, 1, latency_ticks=1, ensemble_plans=4)
+    fresh.set_state_vector(core.state_vector())
+    np.testing.assert_array_equal(fresh.action(9), core.action(9))
+
+
+def test_ensemble_size_is_checked():
+    with pytest.raises(UserInputError, match="ensemble_plans"):
+        RecedingHorizon(1, 16, 1, ensemble_plans=0)

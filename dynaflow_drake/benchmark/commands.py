@@ -24,6 +24,9 @@ def register(subparsers, bench) -> None:
     c.add_argument("--actions-per-plan", type=int, default=None, metavar="N",
                    help="control ticks executed per plan in the tracking, switch and push cells (default 5: 10 Hz "
                         "replanning, as the shipped scenarios; the corridor keeps its open loop)")
+    c.add_argument("--ensemble-plans", type=int, default=None, metavar="M",
+                   help="average each tick's action over the last M plans (temporal ensembling; default 1: the newest "
+                        "plan alone)")
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     c.set_defaults(func=_closed_loop)
@@ -38,7 +41,7 @@ def register(subparsers, bench) -> None:
 def _closed_loop(args) -> int:
     from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark  # pydrake, JAX: only for this command
 
-    control = controller(args.actions_per_plan)
+    control = controller(args.actions_per_plan, args.ensemble_plans)
     checkpoints = load_checkpoints(parse_checkpoints(args.checkpoint))
     results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress, control)
     print((Path(args.out) / "table.md").read_text(), end="")

@@ -13,7 +13,7 @@ import dataclasses
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import REPO_ROOT, Go1Config
 
-CONTROLLER = {"actions_per_plan": 5, "latency_ticks": 0, "flow_steps": 1}  # 10 Hz replanning, as the shipped scenarios
+CONTROLLER = {"actions_per_plan": 5, "latency_ticks": 0, "flow_steps": 1, "ensemble_plans": 1}  # 10 Hz replanning, as the shipped scenarios
 RAMP_S = 1.0  # the command ramps from standing over this long
 SCENARIOS = REPO_ROOT / "scenarios"
 
@@ -102,14 +102,18 @@ def _file_scenario(cell: Cell, name: str):
     return s
 
 
-def controller(actions_per_plan: int | None = None) -> dict:
-    """The benchmark's controller settings (CONTROLLER), with another replanning window if given."""
-    if actions_per_plan is None:
-        return dict(CONTROLLER)
+def controller(actions_per_plan: int | None = None, ensemble_plans: int | None = None) -> dict:
+    """The benchmark's controller settings (CONTROLLER), with another replanning window and plan ensemble if given."""
     horizon = Go1Config.horizon  # the plans' length (every shipped checkpoint's)
-    if not 1 <= actions_per_plan <= horizon:
-        raise UserInputError(f"--actions-per-plan: expected 1..{horizon} control ticks per plan, got {actions_per_plan}")
-    return {**CONTROLLER, "actions_per_plan": actions_per_plan}
+    out = dict(CONTROLLER)
+    for flag, value, unit in (("actions-per-plan", actions_per_plan, "control ticks per plan"),
+                              ("ensemble-plans", ensemble_plans, "plans averaged")):
+        if value is None:
+            continue
+        if not 1 <= value <= horizon:
+            raise UserInputError(f"--{flag}: expected 1..{horizon} {unit}, got {value}")
+        out[flag.replace("-", "_")] = value
+    return out
 
 
 def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, control: dict = CONTROLLER) -> list:
@@ -130,7 +134,7 @@ def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, contro
         for s in out:
             sc.validate(s, cfg=sc.robot_config(s))
         return out
-    base.controller = sc.DynaFlow(latency_ticks=control["latency_ticks"])
+    base.controller = sc.DynaFlow(latency_ticks=control["latency_ticks"], ensemble_plans=control.get("ensemble_plans", 1))
     from dynaflow_drake.montecarlo.spec import Config  # pydrake (the scenario schema): not at CLI build time
 
     config = Config(method, checkpoint, control["actions_per_plan"], control["flow_steps"])

@@ -17,7 +17,9 @@ def table_markdown(results: dict) -> str:
     c = p["controller"]
     lines = [f"# Closed-loop benchmark: grid {p['grid']}, {len(p['seeds'])} seeds, backend {p['backend']}", "",
              f"Controller: {c['actions_per_plan']} control ticks per plan ({1 / (c['actions_per_plan'] * p['control_dt']):.3g} Hz "
-             f"replanning), {c['flow_steps']} flow step(s), latency {c['latency_ticks']} ticks; the corridor cells run "
+             f"replanning), {c['flow_steps']} flow step(s), latency {c['latency_ticks']} ticks"
+             + (f", each action the mean of the last {c['ensemble_plans']} plans'" if c.get("ensemble_plans", 1) > 1 else "")
+             + "; the corridor cells run "
              "their scenario's open-loop chain.", "",
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
              "and before a fall (mean / RMS; m/s, rad/s); measured: those ticks' total time over the seeds; fell at: "

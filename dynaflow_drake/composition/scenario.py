@@ -100,13 +100,16 @@ class DynaFlow:
     """Receding-horizon control: every `actions_per_plan` control ticks (= `replan_period` s, which may be
     omitted) a plan is computed from the tick's `state_estimated`; it takes effect `latency_ticks` ticks
     later and executes its actions [latency_ticks, latency_ticks + actions_per_plan). A plan with a
-    NaN/inf, or whose wall-clock planning time exceeds `max_latency_ms` (if set), is discarded."""
+    NaN/inf, or whose wall-clock planning time exceeds `max_latency_ms` (if set), is discarded.
+    `ensemble_plans` > 1: each tick's action is the mean of the last that many plans' actions for that tick
+    (temporal ensembling; 1: the newest plan alone)."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     actions_per_plan: int = 5
     replan_period: typing.Optional[float] = None
     latency_ticks: int = 0
     max_latency_ms: typing.Optional[float] = None
+    ensemble_plans: int = 1
 
 
 @dc.dataclass
@@ -505,6 +508,8 @@ def _validate_controller(c, need, cfg: Go1Config) -> None:
         need(0 <= c.latency_ticks <= c.actions_per_plan, "controller.latency_ticks", "between 0 and actions_per_plan", c.latency_ticks)
         need(c.latency_ticks + c.actions_per_plan <= cfg.horizon, "controller.actions_per_plan",
              f"latency_ticks + actions_per_plan <= horizon ({cfg.horizon})", c.actions_per_plan)
+        need(1 <= c.ensemble_plans <= cfg.horizon, "controller.ensemble_plans", f"between 1 and the horizon ({cfg.horizon})",
+             c.ensemble_plans)
         if c.max_latency_ms is not None:
             need(c.max_latency_ms > 0, "controller.max_latency_ms", "> 0 (or null for no deadline)", c.max_latency_ms)
     else:

@@ -27,6 +27,26 @@ def gait_id(name: str) -> int:
     return GAITS.index(name)
 
 
+# What the network sees of c (FlowModel.network_input): everything, or a proprioceptive observation without the
+# body linear velocity, which a real Go1 estimates poorly (base height is never in c).
+CONDITIONING_MODES = ("full", "proprioceptive")
+STATE_PART = slice(0, COND_SLICES["joint_vel"].stop)  # the columns of c computed from the state; then gait, command
+
+
+def network_columns(mode: str) -> np.ndarray:
+    """Indices of the columns of c (COND_DIM) that a network conditioned in `mode` reads."""
+    if mode not in CONDITIONING_MODES:
+        raise UserInputError(f"conditioning: expected one of {list(CONDITIONING_MODES)}, got {mode!r}")
+    dropped = set(range(COND_DIM)[COND_SLICES["linvel"]]) if mode == "proprioceptive" else set()
+    return np.array([i for i in range(COND_DIM) if i not in dropped])
+
+
+def with_state(cond, x, xp=np):
+    """c with its state part recomputed from states x (the gait and command columns kept)."""
+    state_part = conditioning(x, xp.zeros(x.shape[:-1], xp.int32), xp.zeros(x.shape[:-1] + (3,), x.dtype), xp)[..., STATE_PART]
+    return xp.concatenate([state_part, cond[..., STATE_PART.stop:]], axis=-1)
+
+
 def conditioning(x, gait, command, xp=np):
     """c (..., 39) from states x (..., 37), integer gait ids (...) and commands (..., 3)."""
     one_hot = (xp.asarray(gait)[..., None] == xp.arange(len(GAITS))).astype(x.dtype)

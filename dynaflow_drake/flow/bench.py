@@ -39,7 +39,8 @@ def _synthetic_arrays(cfg, n: int = 8, T: int = 64) -> dict:
 
 def bench_train(config_spec: str, method: str, batch_size: int | None, steps: int, lock: str | None = None) -> dict:
     """Step time, windows/s, compile time and peak device memory of the compiled training step on all local devices,
-    and the minutes the paper's 25.6 M windows would take at that rate (compile included); batch_size None: the config's."""
+    and the minutes the paper's 25.6 M windows would take at that rate (compile included); batch_size None: the config's.
+    cpu_ms_per_step is this process's CPU time (all threads) per step: on a shared machine it moves less than the wall time."""
     config = TrainConfig.load(config_spec)
     config = dataclasses.replace(config, method=method, batch_size=batch_size or config.batch_size)
     trainer = Trainer.create(config, _synthetic_arrays(GO1))
@@ -50,16 +51,16 @@ def bench_train(config_spec: str, method: str, batch_size: int | None, steps: in
     jax.block_until_ready(m)
     compile_s = time.perf_counter() - t
     with _exclusive(lock):
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         for i in range(steps):
             trainer.state, m = update(trainer.state, trainer.arrays, jax.random.fold_in(key, i))
         jax.block_until_ready(m)
-        dt = (time.perf_counter() - t) / steps
+        dt, cpu_dt = (time.perf_counter() - t) / steps, (time.process_time() - cpu) / steps
     windows_per_s = config.batch_size / dt
     return {"config": config_spec, "method": method, "batch_size": config.batch_size,
             "network_dtype": config.network_dtype, "phi_unroll": config.phi_unroll,
             "param_count": count_params(trainer.state["params"]), "devices": jax.device_count(),
-            "step_ms": 1e3 * dt, "steps_per_s": 1 / dt, "windows_per_s": windows_per_s, "compile_s": compile_s,
+            "step_ms": 1e3 * dt, "cpu_ms_per_step": 1e3 * cpu_dt, "steps_per_s": 1 / dt, "windows_per_s": windows_per_s, "compile_s": compile_s,
             "peak_device_bytes": peak_device_bytes(),
             "minutes_per_paper_budget": (PAPER_WINDOWS / windows_per_s + compile_s) / 60,
             "machine": machine_info()}

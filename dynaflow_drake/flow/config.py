@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from pathlib import Path
 
@@ -10,7 +11,9 @@ import numpy as np
 
 from dynaflow_drake import yaml_input
 from dynaflow_drake.config_schema import PLAIN, check_fields
+from dynaflow_drake.data.conditioning import network_columns
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.flow.augment import PERTURBABLE
 from dynaflow_drake.flow.dit import DiTConfig
 from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.robot import state as S
@@ -40,6 +43,10 @@ class TrainConfig:
     command_error_input: bool = False  # also feed the network (command − body velocity), normalized
     network_dtype: str = "float32"  # the network's compute dtype in training ("bfloat16": faster; Φ stays float32)
     phi_unroll: int = 1  # control steps per iteration of Φ's scan over the horizon
+    # uniform x0 noise before Φ, {part: half-width} over flow.augment.PERTURBABLE (rad, m/s, rad/s); {}: off
+    initial_state_noise: typing.Dict[str, float] = dataclasses.field(default_factory=dict)
+    gait_dropout: float = 0.0  # fraction of training windows whose gait one-hot is zeroed
+    conditioning: str = "full"  # what the network reads of c: "full" or "proprioceptive" (no base linear velocity)
     log_every: int = 50
     checkpoint_every: int = 1000
 
@@ -56,11 +63,24 @@ class TrainConfig:
                 raise UserInputError(f"{name}: expected >= 1, got {getattr(self, name)}")
         if self.network_dtype not in NETWORK_DTYPES:
             raise UserInputError(f"network_dtype: expected one of {list(NETWORK_DTYPES)}, got {self.network_dtype!r}")
+        unknown = sorted(set(self.initial_state_noise) - set(PERTURBABLE))
+        if unknown:
+            raise UserInputError(f"initial_state_noise: unknown parts {unknown}; expected a subset of {sorted(PERTURBABLE)}")
+        bad = {k: v for k, v in self.initial_state_noise.items() if not (math.isfinite(v) and v >= 0)}
+        if bad:
+            raise UserInputError(f"initial_state_noise: expected finite half-widths >= 0, got {bad}")
+        if not 0.0 <= self.gait_dropout < 1.0:
+            raise UserInputError(f"gait_dropout: expected a fraction in [0, 1), got {self.gait_dropout}")
+        network_columns(self.conditioning)
+        if self.conditioning == "proprioceptive" and self.command_error_input:
+            raise UserInputError("command_error_input: needs the base linear velocity, which conditioning 'proprioceptive' "
+                                 "leaves out; set one of them")
         if self.warmup_steps < 0 or self.flow_time_power <= 0 or self.state_std_floor <= 0:
             raise UserInputError(f"warmup_steps >= 0, flow_time_power > 0 and state_std_floor > 0 expected, got "
                                  f"{self.warmup_steps}, {self.flow_time_power}, {self.state_std_floor}")
 
     def to_dict(self) -> dict:
+        """The config as plain JSON values (what the manifest records)."""
         d = dataclasses.asdict(self)
         d["time_weights"] = list(self.time_weights)
         return d
@@ -118,10 +138,12 @@ class TrainConfig:
     def weights(self):
         """The loss mask W (H, flow_dim): state-group weights x time weights (actions weighted 1 for sa)."""
         per_dim = np.ones(S.STATE_DIM)
-        for groups in (S.GROUPS, S.SUBGROUPS):  # coarse groups first, so a subgroup's weight wins
-            for group, w in self.state_weights.items():
-                if group in groups:
-                    per_dim[groups[group]] = w
+        # coarse groups first, then subgroups from the widest, so the finer part's weight wins
+        subgroups = sorted(S.SUBGROUPS, key=lambda g: -(S.SUBGROUPS[g].stop - S.SUBGROUPS[g].start))
+        for names, slices in ((list(S.GROUPS), S.GROUPS), (subgroups, S.SUBGROUPS)):
+            for group in names:
+                if group in self.state_weights:
+                    per_dim[slices[group]] = self.state_weights[group]
         method = Method(self.method)
         per_dim = np.concatenate([per_dim, np.ones(method.flow_dim - S.STATE_DIM)])
         time = np.asarray(self.time_weights, dtype=float) if self.time_weights else np.ones(self.horizon)

@@ -8,7 +8,7 @@ from typing import Any, Callable
 import jax
 import jax.numpy as jnp
 
-from dynaflow_drake.data.conditioning import COND_SLICES
+from dynaflow_drake.data.conditioning import COND_SLICES, network_columns
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import DiT1D
 from dynaflow_drake.flow.methods import Method
@@ -45,11 +45,8 @@ class FlowModel:
         return self.net.init(key, z, c, jnp.zeros((1,)))
 
     def encode_cond(self, cond):
-        """The network's normalized conditioning input from raw c (B, 39): c, and with the training config's
-        command_error_input also the command minus the body velocity it commands (v_x, v_y, ω_z)."""
-        if self.train_config.command_error_input:
-            cond = jnp.concatenate([cond, command_error(cond, jnp)], axis=-1)
-        return self.cond_norm.normalize(cond, jnp)
+        """The network's normalized conditioning input from raw c (B, 39) (network_input, normalized)."""
+        return self.cond_norm.normalize(network_input(cond, self.train_config, jnp), jnp)
 
     def rollout(self) -> Callable:
         """Batched Φ (float32, highest matmul precision), its scan unrolled as the training config says."""
@@ -64,6 +61,15 @@ class FlowModel:
     def states_from_flow(self, z):
         """Raw states (B,H,37) from flow variables (B,H,D)."""
         return self.state_norm.denormalize(z[..., :37], jnp)
+
+
+def network_input(cond, config: TrainConfig, xp):
+    """What the network reads of raw c (..., 39): the columns of the config's conditioning mode, and with
+    command_error_input also the command minus the body velocity it commands (v_x, v_y, ω_z)."""
+    out = cond[..., network_columns(config.conditioning)]
+    if config.command_error_input:
+        out = xp.concatenate([out, command_error(cond, xp)], axis=-1)
+    return out
 
 
 def command_error(cond, xp):

@@ -28,7 +28,8 @@ from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.checkpoint import MANIFEST, load_checkpoint, read_manifest, save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import count_params
-from dynaflow_drake.flow.model import FlowModel, command_error, tree_is_finite
+from dynaflow_drake.flow.augment import augment, perturbation_scale
+from dynaflow_drake.flow.model import FlowModel, network_input, tree_is_finite
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.paths import interpolate
 from dynaflow_drake.io import png_bytes, write_bytes_atomic
@@ -59,14 +60,11 @@ def loss_fn(model: FlowModel, weights, params, batch, key):
 
 def fit_normalizers(arrays: dict, config: TrainConfig) -> tuple[Standardizer, Standardizer]:
     """State and conditioning normalizers from up to NORMALIZER_WINDOWS random training windows (the
-    conditioning one over the network's input: c, plus the command error when the config feeds it)."""
+    conditioning one over the network's input: model.network_input of c)."""
     sample = jax.jit(batches.sample_windows, static_argnums=(2, 3))(arrays, jax.random.PRNGKey(config.seed), NORMALIZER_WINDOWS,
                                                                     config.horizon)
     states = np.concatenate([np.asarray(sample["X1"]).reshape(-1, 37), np.asarray(sample["x0"])])
-    cond = np.asarray(sample["cond"])
-    if config.command_error_input:
-        cond = np.concatenate([cond, command_error(cond, np)], axis=-1)
-    return Standardizer.fit(states, floor=config.state_std_floor), Standardizer.fit(cond)
+    return Standardizer.fit(states, floor=config.state_std_floor), Standardizer.fit(network_input(np.asarray(sample["cond"]), config, np))
 
 
 @dataclasses.dataclass
@@ -137,10 +135,12 @@ class Trainer:
         weights = jnp.asarray(config.weights())
         optimizer = _optimizer(config)
         data = NamedSharding(mesh, P("data"))
+        scale = perturbation_scale(config.initial_state_noise)
 
         def update(state, arrays, key):
             kb, kl = jax.random.split(key)
             batch = batches.sample_windows(arrays, kb, config.batch_size, config.horizon)
+            batch = augment(batch, jax.random.fold_in(kb, 1), scale, config.gait_dropout)
             batch = jax.lax.with_sharding_constraint(batch, data)
             loss, grads = jax.value_and_grad(lambda p: loss_fn(model, weights, p, batch, kl))(state["params"])
             grad_norm = optax.global_norm(grads)
@@ -216,7 +216,8 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
     resuming = resume and (out / MANIFEST).exists()
     meta = read_manifest(out) if resuming else source.meta if source is not None else None
     if resuming:
-        if _without_steps(meta["train_config"]) != _without_steps(json.loads(json.dumps(config.to_dict()))):
+        recorded = TrainConfig.from_dict(meta["train_config"], source=str(out)).to_dict()  # keys added since: defaults
+        if _without_steps(json.loads(json.dumps(recorded))) != _without_steps(json.loads(json.dumps(config.to_dict()))):
             raise UserInputError(f"{out}: --resume with a different config than the checkpoint's (only `steps` may change)")
         if meta["dataset_hash"] != data_hash:
             raise UserInputError(f"{out}: --resume with a different dataset (hash {data_hash[:12]} vs {meta['dataset_hash'][:12]})")

@@ -207,7 +207,8 @@ def rollout_trials(trials: list[sc.Scenario], desc: str = "trials", progress: bo
     if isinstance(ctrl, sc.DynaFlow):
         checkpoint = sc.resolve_path(ctrl.planner.checkpoint, "controller.planner.checkpoint", "DynaFlow checkpoint")
         plan = flow_sampler(str(checkpoint), ctrl.planner.flow_steps, cfg)
-        core = RecedingHorizon(B, H, ctrl.actions_per_plan, ctrl.latency_ticks, dtype=np.float32)
+        core = RecedingHorizon(B, H, ctrl.actions_per_plan, ctrl.latency_ticks, dtype=np.float32,
+                               ensemble_plans=ctrl.ensemble_plans)
     seeds = [s.random_seed for s in trials]
     fixed = None if plan is None else ctrl.planner.fixed_noise_seed
     height, up_z = failure_limits(cfg, scenario.failure)

@@ -36,9 +36,11 @@ SUBGROUPS = {
     "base_xy": slice(0, 2),
     "base_height": slice(2, 3),
     "roll_pitch": slice(4, 6),  # quaternion x, y
+    "base_linvel": slice(19, 22),
     "base_linvel_xy": slice(19, 21),
     "base_linvel_z": slice(21, 22),
     "base_angvel": slice(22, 25),
+    "yaw_rate": slice(24, 25),
 }
 
 

@@ -6,7 +6,8 @@ tick k the update reads `state_estimated` = x_k (the plant has not stepped yet),
 writes is the one the plant applies over [t_k, t_k+1). The receding-horizon timing (which ticks plan,
 latency_ticks, fallback to the last good plan, the hold action 0) is control.receding_horizon's, the
 core the batched Monte Carlo backend runs too; on planning ticks this system calls planner.plan(x_k, c_k).
-latency_ticks = 0 is the ideal synchronous planner.
+latency_ticks = 0 is the ideal synchronous planner; ensemble_plans > 1 averages overlapping plans (the core's
+temporal ensembling).
 
 A plan with a NaN/inf (states or actions), or one whose wall-clock time exceeds max_latency_ms, is
 discarded, counted and logged. The core's state and the counters live in discrete state (output
@@ -49,13 +50,13 @@ class DynaFlowPlanner(LeafSystem):
 
     def __init__(self, planner, cfg: Go1Config, actions_per_plan: int, latency_ticks: int = 0,
                  max_latency_ms: float | None = None, seed: int = 0, warm_up_state: np.ndarray | None = None,
-                 warm_up_command: np.ndarray | None = None):
+                 warm_up_command: np.ndarray | None = None, ensemble_plans: int = 1):
         super().__init__()
         self.planner = planner
         self.cfg = cfg
         self.horizon = int(planner.horizon)
         # A workspace: every update loads it from the context's discrete state and writes it back.
-        self._core = RecedingHorizon(1, self.horizon, actions_per_plan, latency_ticks)
+        self._core = RecedingHorizon(1, self.horizon, actions_per_plan, latency_ticks, ensemble_plans=ensemble_plans)
         self.actions_per_plan = actions_per_plan
         self.latency_ticks = latency_ticks
         self.max_latency_ms = max_latency_ms
