@@ -18,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from dynaflow_drake.expert.commands import SHIPPED_POLICY  # noqa: E402
+from dynaflow_drake.commands.expert import SHIPPED_POLICY  # noqa: E402
 from dynaflow_drake.expert.evaluate import EvalConfig, evaluate, format_report  # noqa: E402
 from dynaflow_drake.expert.policy import load_expert  # noqa: E402
 from dynaflow_drake.expert.ppo import CURVE_JSON, CURVE_PNG, preset, train  # noqa: E402

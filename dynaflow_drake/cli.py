@@ -11,17 +11,17 @@ from dynaflow_drake.errors import UserInputError
 # Modules exposing register(subparsers, bench): `subparsers` for top-level commands, `bench` for
 # `dynaflow bench WHAT`. Each subcommand sets `func(args) -> int | None`.
 COMMAND_MODULES = (
-    "dynaflow_drake.physics.commands",
-    "dynaflow_drake.composition.commands",
-    "dynaflow_drake.data.commands",
-    "dynaflow_drake.data.mocap_commands",
-    "dynaflow_drake.expert.commands",
-    "dynaflow_drake.flow.commands",
-    "dynaflow_drake.eval.commands",
-    "dynaflow_drake.hardware.commands",
-    "dynaflow_drake.montecarlo.commands",
-    "dynaflow_drake.sim2sim.commands",
-    "dynaflow_drake.benchmark.commands",
+    "dynaflow_drake.commands.physics",
+    "dynaflow_drake.commands.composition",
+    "dynaflow_drake.commands.data",
+    "dynaflow_drake.commands.mocap",
+    "dynaflow_drake.commands.expert",
+    "dynaflow_drake.commands.flow",
+    "dynaflow_drake.commands.eval",
+    "dynaflow_drake.commands.hardware",
+    "dynaflow_drake.commands.montecarlo",
+    "dynaflow_drake.commands.sim2sim",
+    "dynaflow_drake.commands.benchmark",
 )
 
 

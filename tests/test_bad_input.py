@@ -10,7 +10,7 @@ import pytest
 from dynaflow_drake import cli, yaml_input
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import REPO_ROOT
-from dynaflow_drake.composition.commands import load_runnable
+from dynaflow_drake.composition.runnable import load_runnable
 
 SCENARIOS = sorted((REPO_ROOT / "scenarios").glob("*.yaml"))
 PUSH_RECOVERY = REPO_ROOT / "scenarios" / "push_recovery.yaml"

@@ -6,7 +6,7 @@ import pytest
 
 from dynaflow_drake import cli
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.eval.commands import parse_methods
+from dynaflow_drake.commands.eval import parse_methods
 from dynaflow_drake.eval.tables import markdown, table_methods
 
 CKPTS = {"vanilla": Path("v"), "sa": Path("s"), "dynaflow": Path("d")}

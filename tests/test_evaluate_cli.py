@@ -8,7 +8,7 @@ import pytest
 
 from dynaflow_drake import cli
 from dynaflow_drake.data.dataset import Dataset, dataset_hash, save_dataset
-from dynaflow_drake.eval.commands import parse_checkpoints
+from dynaflow_drake.commands.eval import parse_checkpoints
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.train import Trainer, run_loop

@@ -106,7 +106,7 @@ def test_eval_config_and_cli_reject_bad_input(tmp_path, capsys):
 @pytest.mark.slow
 def test_shipped_policy_walks_both_gaits(cfg):
     """The policy under models/expert/ still loads on the current conventions and trots and bounds on Φ."""
-    from dynaflow_drake.expert.commands import SHIPPED_POLICY
+    from dynaflow_drake.commands.expert import SHIPPED_POLICY
     from dynaflow_drake.expert.policy import load_expert
 
     if not SHIPPED_POLICY.exists():

@@ -365,7 +365,7 @@ def test_emulate_cli_rejects_bad_arguments(capsys):
 
 def test_bench_fuzz_and_watchdog_figures_run_small():
     """The figures `dynaflow bench hardware` prints, at CI size: nothing forwarded, nothing crashed, all seen."""
-    from dynaflow_drake.hardware.bench import FUZZ_KINDS, bench_fuzz, bench_watchdog
+    from dynaflow_drake.benchmark.hardware import FUZZ_KINDS, bench_fuzz, bench_watchdog
 
     fuzz = bench_fuzz(10 * len(FUZZ_KINDS))
     for path in ("parser", "socket"):
@@ -403,7 +403,7 @@ def test_process_link_sends_damping_and_exits_when_the_diagram_process_dies(cfg)
 
 def test_hardware_run_summary_has_phases_judged_apart_and_the_link_timing(cfg, tmp_path):
     """`dynaflow run` of a hardware scenario (hold pose, no planner) against the emulator: summary.json fields."""
-    from dynaflow_drake.composition.commands import run_scenario
+    from dynaflow_drake.commands.composition import run_scenario
 
     proc, port, _ = _start_emulator(tmp_path, seconds=120)
     try:

@@ -12,7 +12,7 @@ from dynaflow_drake.expert.policy import load_expert
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.sim2sim import gap as G
-from dynaflow_drake.sim2sim.commands import DEFAULT_EXPERT, DEFAULT_SCENARIO
+from dynaflow_drake.commands.sim2sim import DEFAULT_EXPERT, DEFAULT_SCENARIO
 from dynaflow_drake.sim2sim.run import build_expert_diagram
 from dynaflow_drake.systems.drake_go1 import DrakeGo1Plant
 from dynaflow_drake.composition import runner
@@ -99,7 +99,7 @@ class _RolloutPlanner:
 
 
 def test_bench_rows_and_the_reference_gap(cfg, expert):
-    from dynaflow_drake.sim2sim.bench import bench, table
+    from dynaflow_drake.benchmark.sim2sim import bench, table
 
     rows = bench(DEFAULT_SCENARIO, ["{time_step: 0.002}", "{time_step: 0.001}"], 0.001, expert, _RolloutPlanner(cfg),
                  episodes=1, steps=3, overrides=["duration=0.2"], log=lambda *_: None)

@@ -4,7 +4,7 @@ import json
 
 import jax
 
-from dynaflow_drake.flow.bench import _synthetic_arrays
+from dynaflow_drake.benchmark.training import _synthetic_arrays
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.train import Trainer
 from dynaflow_drake.jax_setup import enable_compilation_cache

@@ -7,9 +7,9 @@ import io
 import numpy as np
 from matplotlib.figure import Figure
 
-from dynaflow_drake.composition.runner import failure_limits
 from dynaflow_drake.physics.model import FOOT_GEOMS
 from dynaflow_drake.robot import state as S
+from dynaflow_drake.robot.failure import failure_limits
 from dynaflow_drake.robot.low_level import LOW_STATE
 
 
@@ -17,7 +17,7 @@ def plot_run(built, result) -> bytes:
     """A 4-panel PNG of a run (contact = positive foot force in low_state)."""
     times, X = result.states()
     t_tick = result.logs["time"]
-    height, _ = failure_limits(built)
+    height, _ = failure_limits(built.cfg, built.scenario.failure)
     fig = Figure(figsize=(9, 9), constrained_layout=True)
     ax = fig.subplots(4, 1, sharex=True)
     ax[0].plot(times, X[:, 2], label="base height")

@@ -41,11 +41,6 @@ class RunResult:
         return np.append(self.logs["time"], self.sim_time), np.vstack([self.logs[channel], self.final[channel]])
 
 
-def failure_limits(built) -> tuple[float, float]:
-    """(min base height, min up-z) of the built scenario's failure criterion (robot.failure)."""
-    return failure.failure_limits(built.cfg, built.scenario.failure)
-
-
 def simulate(built, duration: float | None = None, progress: bool = True, live: bool = False) -> RunResult:
     """Advance the diagram for `duration` (default: the scenario's), recording meshcat if the diagram has one.
     With stop_on_failure, the run stops at the first progress chunk that ends in a failed state. A hardware
@@ -82,7 +77,7 @@ def simulate(built, duration: float | None = None, progress: bool = True, live: 
 
 def _advance(sim, built, duration: float, progress: bool) -> bool:
     """AdvanceTo in PROGRESS_STEPS chunks with a progress bar; True if stopped early by a failure."""
-    height, up_z = failure_limits(built)
+    height, up_z = failure.failure_limits(built.cfg, built.scenario.failure)
     station_context = built.station.GetMyContextFromRoot(sim.get_context())
     state_port = built.station.GetOutputPort("true_state" if built.is_sim else "state_estimated")
     sim.Initialize()
@@ -104,7 +99,7 @@ def summarize(built, result: RunResult) -> dict:
     """summary.json: survival, distance and speed in the start frame, timing, planner and push facts."""
     scenario, cfg = built.scenario, built.cfg
     times, X = result.states()
-    height, up_z = failure_limits(built)
+    height, up_z = failure.failure_limits(built.cfg, built.scenario.failure)
     failed = S.failed(X, height, up_z)
     yaw0 = float(S.yaw(X[0]))
     rot = np.array([[np.cos(yaw0), np.sin(yaw0)], [-np.sin(yaw0), np.cos(yaw0)]])

@@ -71,8 +71,8 @@ def _interrupt(signum, frame):
 
 
 def _bench(args) -> int:
-    from dynaflow_drake.hardware.bench import run  # not at CLI startup: only for this command
-    from dynaflow_drake.hardware.load_test import bench_load  # not at CLI startup: only for this command
+    from dynaflow_drake.benchmark.hardware import run  # not at CLI startup: only for this command
+    from dynaflow_drake.benchmark.load_test import bench_load  # not at CLI startup: only for this command
 
     if args.packets < 1 or args.watchdog_trials < 1 or args.emulator_seconds <= 0 or args.seconds <= 0 or (args.load or 0) < 0:
         raise UserInputError("dynaflow bench hardware: expected --packets >= 1, --watchdog-trials >= 1, --emulator-seconds > 0, "

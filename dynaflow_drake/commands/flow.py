@@ -78,14 +78,14 @@ def _sample(args) -> int:
 
 
 def _bench_train(args) -> int:
-    from dynaflow_drake.flow.bench import bench_train  # JAX: only for this command
+    from dynaflow_drake.benchmark.training import bench_train  # JAX: only for this command
 
     print(json.dumps(bench_train(args.config, args.method, args.batch_size, args.steps, args.lock)))
     return 0
 
 
 def _bench_plan(args) -> int:
-    from dynaflow_drake.flow.bench import bench_plan  # JAX: only for this command
+    from dynaflow_drake.benchmark.training import bench_plan  # JAX: only for this command
 
     print(json.dumps(bench_plan(args.checkpoint, args.flow_steps, args.repeats)))
     return 0

@@ -6,12 +6,10 @@ import json
 import time
 from pathlib import Path
 
-from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic
 from dynaflow_drake.robot.config import REPO_ROOT
 
 STAND_SCENARIO = REPO_ROOT / "scenarios" / "stand.yaml"
-CHECKPOINT_KEY = "controller.planner.checkpoint"
 
 
 def register(subparsers, bench) -> None:
@@ -44,38 +42,6 @@ def _add_override_args(parser) -> None:
     parser.add_argument("--scenario-text", default=None, help="a YAML mapping merged over the file, e.g. '{duration: 2}'")
 
 
-def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
-    """The scenario of `dynaflow run`, checked as far as it can be before anything is built or started: schema
-    and values, then every file it names (robot model, initial-state dataset, planner checkpoint manifest) and
-    the hardware settings. Raises UserInputError naming the file and key."""
-    from dynaflow_drake.composition import scenario as sc  # pydrake: only for this command
-    from dynaflow_drake.composition.station import initial_state  # pydrake: only for this command
-
-    scenario = sc.load_scenario(scenario_path, scenario_text=scenario_text, overrides=overrides)
-    robot = scenario.robot
-    try:
-        cfg = sc.robot_config(scenario)
-        if getattr(robot, "initial_state", None) is not None:
-            initial_state(robot, cfg)  # the dataset entry exists and fits the model
-        if hasattr(robot, "validate"):  # the robot's own settings (hardware network and limits, Drake plant)
-            robot.validate()
-        if not isinstance(scenario.controller, sc.HoldPose):
-            checkpoint = sc.resolve_path(scenario.controller.planner.checkpoint, CHECKPOINT_KEY, "DynaFlow checkpoint")
-            _check_checkpoint(checkpoint)
-    except UserInputError as e:
-        raise UserInputError(f"{scenario_path}: {e}") from None
-    return scenario
-
-
-def _check_checkpoint(path: Path) -> None:
-    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: only for this command
-
-    try:
-        read_manifest(path)
-    except UserInputError as e:
-        raise UserInputError(f"{CHECKPOINT_KEY}: {e}") from None
-
-
 def run_scenario(scenario_path: Path, out: Path, overrides=(), scenario_text=None, meshcat_live: bool = False,
                  meshcat_host: str | None = None, meshcat_port: int | None = None, progress: bool = True) -> dict:
     """Load and check, build, simulate, write outputs; returns the summary. Nothing is written unless the run
@@ -83,6 +49,7 @@ def run_scenario(scenario_path: Path, out: Path, overrides=(), scenario_text=Non
     from dynaflow_drake.composition.scenario import dump_scenario  # pydrake: only for this command
     from dynaflow_drake.composition.station import build_diagram  # pydrake: only for this command
     from dynaflow_drake.composition import runner  # pydrake: only for this command
+    from dynaflow_drake.composition.runnable import load_runnable  # pydrake: only for this command
     from dynaflow_drake.systems.visualization import make_meshcat  # pydrake: only for this command
 
     scenario = load_runnable(scenario_path, overrides, scenario_text)

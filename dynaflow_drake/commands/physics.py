@@ -36,6 +36,6 @@ def _model_info(args) -> int:
 
 
 def _bench_physics(args) -> int:
-    from dynaflow_drake.physics.bench import run  # JAX: only for this command
+    from dynaflow_drake.benchmark.physics import run  # JAX: only for this command
 
     return run(args)

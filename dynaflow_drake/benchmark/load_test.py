@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dynaflow_drake.hardware.bench import LOOPBACK, start_emulator, stop_emulator
+from dynaflow_drake.benchmark.hardware import LOOPBACK, start_emulator, stop_emulator
 from dynaflow_drake.hardware.config import Go1Hardware
 from dynaflow_drake.hardware.timing import request_realtime
 from dynaflow_drake.hardware.udp import GAP_CYCLES
@@ -75,7 +75,7 @@ def witness(period: str, seconds: str, out: str, priority: str) -> None:
 
 @contextmanager
 def _witness(path: Path, hw: Go1Hardware, seconds: float):
-    proc = subprocess.Popen([sys.executable, "-c", "import sys; from dynaflow_drake.hardware.load_test import witness; "
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from dynaflow_drake.benchmark.load_test import witness; "
                              "witness(*sys.argv[1:])", str(hw.period), str(seconds), str(path), str(hw.realtime_priority)])
     stalls: list = []
     try:
@@ -104,7 +104,7 @@ def bench_load(hogs: int, seconds: float, link: str = "process", scenario: Path 
     """See the module docstring."""
     from dynaflow_drake.composition.station import build_diagram  # pydrake: the witness subprocess imports this module
     from dynaflow_drake.composition import runner  # pydrake: the witness subprocess imports this module
-    from dynaflow_drake.composition.commands import load_runnable  # pydrake: the witness subprocess imports this module
+    from dynaflow_drake.composition.runnable import load_runnable  # pydrake: the witness subprocess imports this module
 
     with tempfile.TemporaryDirectory() as tmp:
         stats_path = Path(tmp) / "emulator.json"

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from dynaflow_drake.benchmark.grid import GRIDS, controller, describe
-from dynaflow_drake.eval.commands import parse_checkpoints
+from dynaflow_drake.commands.eval import parse_checkpoints
 
 def register(subparsers, bench) -> None:
     grids = "; ".join(describe(g) for g in GRIDS.values())

@@ -114,7 +114,7 @@ def _sim2sim(args) -> int:
 def _bench(args) -> int:
     from dynaflow_drake.composition import scenario as sc  # pydrake: only for this command
     from dynaflow_drake.expert.policy import load_expert  # JAX: only for this command
-    from dynaflow_drake.sim2sim.bench import DEFAULT_SETTINGS, bench, table  # JAX: only for this command
+    from dynaflow_drake.benchmark.sim2sim import DEFAULT_SETTINGS, bench, table  # JAX: only for this command
     from dynaflow_drake.composition.station import load_scenario_planner  # pydrake: only for this command
 
     if not args.reference_dt > 0 or min(args.episodes, args.steps, args.repeats) < 1:
