@@ -91,13 +91,19 @@ def check(v, t, path: str, source: str, *, scalars: str) -> None:
     if options and all(dc.is_dataclass(o) for o in options):
         _check_variant(v, options, path, source, scalars)
         return
-    if options:  # e.g. a preset name or a mapping of fields
+    if options:  # e.g. a preset name or a mapping of fields; a number or !Uniform {min, max}
         mappings = [o for o in options if dc.is_dataclass(o)]
-        if isinstance(v, dict) and len(mappings) == 1:
-            check(v, mappings[0], path, source, scalars=scalars)
-        elif not any(_scalar_ok(v, o, scalars) for o in options if not dc.is_dataclass(o)):
-            expected = " or ".join(_scalar_name(o, scalars) if not dc.is_dataclass(o) else f"a mapping of {o.__name__} fields"
-                                   for o in options)
+        lists = [o for o in options if typing.get_origin(o) in (list, tuple)]
+        tag = v.get("_tag", "").lstrip("!") if isinstance(v, dict) else None
+        # pydrake reads a mapping as the union's dataclass only by its tag, unless that dataclass comes first
+        tagged = scalars == DRAKE and mappings and options[0] is not mappings[0]
+        if isinstance(v, dict) and len(mappings) == 1 and (tag == mappings[0].__name__ or (not tag and not tagged)):
+            check({k: x for k, x in v.items() if k != "_tag"}, mappings[0], path, source, scalars=scalars)
+        elif isinstance(v, list) and lists:
+            check(v, lists[0], path, source, scalars=scalars)
+        elif isinstance(v, dict) or not any(_scalar_ok(v, o, scalars) for o in options if o not in mappings + lists):
+            expected = " or ".join(f"!{o.__name__} {{...}}" if o in mappings and tagged else f"a mapping of {o.__name__} fields"
+                                   if o in mappings else "a list" if o in lists else _scalar_name(o, scalars) for o in options)
             fail(source, path, f"expected {expected}, got {describe(v)}")
         return
     if dc.is_dataclass(t):

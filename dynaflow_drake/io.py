@@ -1,4 +1,5 @@
-"""Atomic file writes: a reader never sees a half-written file, a crash leaves the old one."""
+"""Files: atomic writes (a reader never sees a half-written file, a crash leaves the old one), and where a
+relative path a user names is looked for."""
 
 from __future__ import annotations
 
@@ -7,6 +8,10 @@ import json
 import os
 import tempfile
 from pathlib import Path
+
+from dynaflow_drake.errors import UserInputError
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
@@ -45,3 +50,19 @@ def _umask() -> int:
 def write_json_atomic(path: Path, obj) -> None:
     """json.dump obj to path atomically (indented, trailing newline)."""
     write_bytes_atomic(path, (json.dumps(obj, indent=2) + "\n").encode())
+
+
+def resolve_path(value: str, key: str, what: str) -> Path:
+    """An existing file or folder: absolute, or relative to the current directory, then the repo root."""
+    p = Path(value).expanduser()
+    candidates = [p] if p.is_absolute() else list(dict.fromkeys([Path.cwd() / p, REPO_ROOT / p]))  # cwd may be the root
+    for c in candidates:
+        if c.exists():
+            return c.resolve()
+    tried = " or ".join(str(c) for c in candidates)
+    raise UserInputError(f"{key}: {what} not found: {value} (looked for {tried})")
+
+
+def resolve_checkpoint(value, key: str) -> Path:
+    """The checkpoint folder a user named (`key`: where, for the error): the one place a checkpoint path is resolved."""
+    return resolve_path(str(value), key, "checkpoint folder")

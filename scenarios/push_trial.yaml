@@ -1,6 +1,6 @@
 # One push trial: trot at 1.0 m/s for 4 s; a 40 N lateral push on the trunk CoM for 0.5 s from t = 1.5 s.
 # Failure criterion of the paper's push tests: base below 0.15 m or up-z below 0.5.
-# (The Monte Carlo runner draws pushes with !RandomPush {magnitude: [0, 50], start_time: [1, 2], ...}.)
+# (The Monte Carlo runner draws pushes as !Push {magnitude: !Uniform {min: 0, max: 50}, ...}.)
 description: DynaFlow trot at 1.0 m/s with one 40 N lateral push (t = 1.5 s to 2.0 s)
 duration: 4.0
 random_seed: 0

@@ -135,7 +135,7 @@ def test_bad_overrides_exit_2_with_one_line(tmp_path, capsys, nothing_starts, fl
 
 
 @pytest.mark.parametrize("checkpoint, expected", [
-    ("nope", f"controller.planner.checkpoint: DynaFlow checkpoint not found: nope (looked for {REPO_ROOT / 'nope'})"),
+    ("nope", f"controller.planner.checkpoint: checkpoint folder not found: nope (looked for {REPO_ROOT / 'nope'})"),
     ("models", f"controller.planner.checkpoint: {REPO_ROOT / 'models'}: not a checkpoint (no checkpoint.json)"),
 ])
 def test_a_bad_checkpoint_is_refused_before_any_viewer_starts(tmp_path, capsys, monkeypatch, nothing_starts,

@@ -30,4 +30,4 @@ def test_committed_picture_is_current(path):
 def test_dot_is_the_same_for_every_build():
     path = REPO_ROOT / "scenarios" / "push_trial.yaml"
     first, second = (diagram_dot(build_diagram(sc.load_scenario(path), structure_only=True).diagram) for _ in range(2))
-    assert first == second and "name=dynaflow_planner" in first and "name=pushes" in first
+    assert first == second and "name=dynaflow_planner" in first and "name=disturbance_wrench" in first

@@ -230,12 +230,11 @@ def test_a_moving_initial_state_is_refused(cfg, mid_stride):
 
 
 def test_plant_parameters_reach_the_drake_plant(cfg, home):
-    """A disturbed MjModel (systems.disturbances: payload, motor strength) is what the Drake plant is built from."""
-    from dynaflow_drake.systems.disturbances import PlantParams, apply_plant_params
+    """A disturbed MjModel (disturbances: payload, motor strength) is what the Drake plant is built from."""
+    from dynaflow_drake.disturbances import motor_strength, payload, registry
 
-    params = PlantParams(strength=np.full(12, 0.8), torque_limit=np.ones(12), payload_mass=2.0, com_offset=np.zeros(3),
-                         friction=None, slope_deg=0.0, slope_direction_deg=0.0)
-    m = apply_plant_params(load_model(cfg), params)
+    edits = ((motor_strength, motor_strength.MotorStrength([0.8], [1.0])), (payload, payload.Payload(2.0, [0.0, 0.0, 0.0])))
+    m = registry.edit_model(load_model(cfg), edits)
     plant = DrakeGo1Plant(sc.DrakeGo1(), cfg, home, model=m)
     assert plant.model.total_mass == pytest.approx(load_model(cfg).body_subtreemass[1] + 2.0)
     np.testing.assert_allclose(plant.model.kp, 0.8 * cfg.kp)

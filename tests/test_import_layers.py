@@ -29,7 +29,7 @@ BELOW_TOP = set(ALLOWED)
 ALLOWED |= {
     "montecarlo": BELOW_TOP | {"eval"},
     "sim2sim": BELOW_TOP | {"eval"},
-    "benchmark": BELOW_TOP | {"eval", "sim2sim", "montecarlo"},
+    "benchmark": BELOW_TOP | {"eval", "sim2sim"},
     "commands": BELOW_TOP | {"eval", "montecarlo", "sim2sim", "benchmark"},
     "cli": {"commands"},
 }

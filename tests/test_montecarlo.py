@@ -6,6 +6,9 @@ from pathlib import Path
 import pytest
 
 from dynaflow_drake.cli import main
+from dynaflow_drake.disturbances.base import Uniform
+from dynaflow_drake.disturbances.latency import Latency
+from dynaflow_drake.disturbances.payload import Payload
 from dynaflow_drake.montecarlo import report
 from dynaflow_drake.montecarlo.run import run_montecarlo
 from dynaflow_drake.montecarlo.runner import RESULTS
@@ -46,17 +49,18 @@ BAD_SPECS = {
     "no methods": ("trials: 4\n", "methods: expected at least one"),
     "unknown key": (M + "trails: 4\n", "trails: unknown key"),
     "bad push range": (M + "push: {magnitude: [50, 0]}\n", "push.magnitude: expected [min, max]"),
-    "tag outside an entry": (M + "push: !RandomPush {magnitude: [0, 1]}\n", "push: unexpected tag !RandomPush"),
+    "tag outside an entry": (M + "push: !Push {magnitude: [0, 1]}\n", "push: unexpected tag !Push"),
     "unknown disturbance tag": (M + "disturbances: [!Wind {speed: 3}]\n", "disturbances[0]: unknown tag !Wind"),
-    "bad entry value": (M + "disturbances: [!Payload {mass: -2}]\n", "disturbances[0].mass: expected a number in [0, inf]"),
-    "sweep of no field": (M + "sweeps: {p: {disturbance: !Payload {}, weight: [1]}}\n", "sweeps.p.weight: not a field of !Payload"),
+    "bad entry value": (M + "disturbances: [!Payload {mass: -2}]\n", "disturbances[0].mass: expected a number or !Uniform"),
+    "sweep of no field": (M + "sweeps: {p: {disturbance: !Payload {}, weight: [1]}}\n",
+                          "sweeps.p.weight: not a numeric field of !Payload (expected one of ['mass'])"),
     "sweep of two fields": (M + "sweeps: {p: {disturbance: !Payload {}, mass: [1], com_offset: [0]}}\n",
                             "sweeps.p: expected a mapping {disturbance: !Entry {...}, <field>: [values]} (one swept field)"),
     "sweep value out of range": (M + "sweeps: {m: {disturbance: !MotorStrength {}, strength: [1, -0.5]}}\n",
-                                 "sweeps.m.disturbance.strength: expected 1 or 12 values >= 0, got [-0.5] (with strength = -0.5)"),
+                                 "sweeps.m.disturbance.strength: expected 1 or 12 numbers >= 0 or !Uniform {min, max}, got [-0.5] (with strength = -0.5)"),
     "fractional ticks": (M + "sweeps: {l: {disturbance: !Latency {}, actuation_ticks: [0, 1.5]}}\n",
                          "sweeps.l.actuation_ticks: expected integers (ticks), got [0, 1.5]"),
-    "two entries of a kind": (M + "disturbances: [!Payload {mass: 1}]\nsweeps: {p: {disturbance: !RandomPayload {}, mass: [2]}}\n",
+    "two entries of a kind": (M + "disturbances: [!Payload {mass: 1}]\nsweeps: {p: {disturbance: !Payload {}, mass: [2]}}\n",
                               "sweeps.p: with the scenario's entries, scenario: disturbances[2]: expected at most one payload entry"),
     "latency above actions_per_plan": (M + "grid: {actions_per_plan: [2, 5], latency_ticks: [0, 3]}\n",
                                        "grid.latency_ticks: expected values <= every actions_per_plan (2)"),
@@ -100,23 +104,23 @@ def test_repo_spec_loads_and_matches_the_issue():
 def test_sweeps_grid_and_fingerprint():
     from pydrake.common.yaml import yaml_load_data
 
-    from dynaflow_drake.composition import scenario as sc
 
     old = parse_spec({"seed": 1, "methods": {"dynaflow": "x"}}, "old")
     assert old.fingerprint() == {"seed": 1, "push": old.push} and [p.label for p in old.points()] == ["-"]
     spec = parse_spec(yaml_load_data("""
 methods: {dynaflow: x, sa: y}
 grid: {actions_per_plan: [5], latency_ticks: [0, 1]}
-disturbances: [!RandomSensorNoise {gyro_std: [0.0, 0.1]}]
+disturbances: [!SensorNoise {gyro_std: !Uniform {min: 0.0, max: 0.1}}]
 sweeps:
-  payload: {disturbance: !RandomPayload {com_offset: [0.02, 0.0, 0.0]}, mass: [0, 2.5]}
+  payload: {disturbance: !Payload {mass: !Uniform {min: 0, max: 1}, com_offset: [!Uniform {min: -0.02, max: 0.02}, 0, 0]},
+            mass: [0, 2.5]}
   link: {disturbance: !Latency {drop_probability: 0.1}, actuation_ticks: [0, 2]}
 """, private=True), "s")
     assert [c.cell for c in spec.configs(False)] == ["apc=5,fs=1,lat=0", "apc=5,fs=1,lat=1"] * 2
     points = spec.points()
     assert [p.label for p in points] == ["payload=0", "payload=2.5", "link=0", "link=2"]
-    assert points[1].entry == sc.RandomPayload(mass=[2.5, 2.5], com_offset=[0.02, 0.0, 0.0])
-    assert points[3].entry == sc.Latency(actuation_ticks=2, drop_probability=0.1)
+    assert points[1].entry == Payload(mass=2.5, com_offset=[Uniform(-0.02, 0.02), 0.0, 0.0])
+    assert points[3].entry == Latency(actuation_ticks=2, drop_probability=0.1)
     assert set(spec.fingerprint()) == {"seed", "push", "disturbances", "sweeps"}
 
 
@@ -132,7 +136,8 @@ def test_ray_not_installed_is_one_line(tmp_path, capsys, monkeypatch):
 
 
 def test_sweep_curves_hold_pose(tmp_path, capsys):
-    spec = STRONG + "sweeps:\n  strength: {disturbance: !RandomMotorStrength {torque_limit: [0.8, 1.0]}, strength: [1.0, 0.3]}\n"
+    spec = STRONG + ("sweeps:\n  strength: {disturbance: !MotorStrength {torque_limit: !Uniform {min: 0.8, max: 1.0}}, "
+                     "strength: [1.0, 0.3]}\n")
     scenario, mc = _files(tmp_path, spec)
     assert main(["montecarlo", str(scenario), "--spec", str(mc), "--trials", "5", "--workers", "2", "--out",
                  str(tmp_path / "out"), "--no-progress"]) == 0

@@ -13,9 +13,10 @@ import pytest
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.cli import main
 from dynaflow_drake.montecarlo import batched
+from dynaflow_drake.montecarlo.runner import trial_scenario
 from dynaflow_drake.montecarlo.runner import RESULTS
 from dynaflow_drake.montecarlo.spec import HOLD_POSE, Config
-from dynaflow_drake.systems.disturbances import PushSpec
+from dynaflow_drake.disturbances.push import Push
 from dynaflow_drake.robot.config import REPO_ROOT
 
 N = 16
@@ -32,7 +33,7 @@ def _drake_trial(scenario, config, push, seed, planner=None):
     from dynaflow_drake.composition.station import build_diagram
     from dynaflow_drake.composition.runner import simulate, summarize
 
-    built = build_diagram(batched.trial_scenario(scenario, config, push, seed), planner=planner, progress=False)
+    built = build_diagram(trial_scenario(scenario, config, push, seed), planner=planner, progress=False)
     result = simulate(built, progress=False)
     return result.states()[1], result.logs["action"], summarize(built, result)
 
@@ -44,7 +45,7 @@ def _records(out):
 def test_hold_pose_pushes_match_drake_tick_by_tick():
     scenario = sc.load_scenario(scenario_text=HOLD)
     config = Config(HOLD_POSE, None, None, None)
-    pushes = [PushSpec(0.2, 0.3, float(m), float(d)) for m, d in zip(np.linspace(0, 300, N), np.arange(N) * 22.5)]
+    pushes = [Push(0.2, 0.3, float(m), float(d)) for m, d in zip(np.linspace(0, 300, N), np.arange(N) * 22.5)]
     r = batched.rollout_cell(scenario, config, pushes, list(range(N)))
     traces = {}
     for b in (0, 3, 8, 15):
@@ -64,7 +65,7 @@ def test_dynaflow_actions_and_trace_match_drake_with_latency():
     scenario = sc.load_scenario(SCENARIO, overrides=["duration=1.5", "controller.latency_ticks=1"])
     scenario.visualization.replay_html = False
     config = Config("dynaflow", CKPT, 3, 1)
-    pushes, seeds = [PushSpec(1.0, 0.1, 0.0, 0.0)] * N, [7 * b + 1 for b in range(N)]
+    pushes, seeds = [Push(1.0, 0.1, 0.0, 0.0)] * N, [7 * b + 1 for b in range(N)]
     r = batched.rollout_cell(scenario, config, pushes, seeds)
     assert r.survived.all() and r.states.shape[1] == 76
     assert np.abs(r.actions[0] - r.actions[1]).max() > 1e-2  # each trial has its own planner noise

@@ -6,16 +6,20 @@ once for the module (and hit the persistent cache afterwards).
 """
 
 import dataclasses
+import re
 
 import mujoco
 import numpy as np
 import pytest
 
 from dynaflow_drake.composition import scenario as sc
-from dynaflow_drake.montecarlo import batched
+from dynaflow_drake.control import command_link as link_core
+from dynaflow_drake.control import observation as obs
+from dynaflow_drake.disturbances import ground, latency, motor_strength, payload, registry
+from dynaflow_drake.disturbances.base import LINK_STREAM
+from dynaflow_drake.composition import batched
 from dynaflow_drake.physics.model import body_id, load_model
 from dynaflow_drake.robot import state as S
-from dynaflow_drake.systems import disturbances as dist
 
 N = 16
 TROT = """duration: 1.0
@@ -28,21 +32,27 @@ visualization: {replay_html: false}
 """
 # One random variant per kind, strong enough to change the trace well beyond the agreement tolerances.
 INJECTORS = {
-    "sensor_noise": "!RandomSensorNoise {joint_position_std: [0.01, 0.03], joint_velocity_std: [0.1, 0.3], "
-                    "gyro_std: [0.05, 0.2], orientation_std: [0.01, 0.03], base_velocity_std: [0.02, 0.05], "
-                    "joint_position_bias: 0.02, gyro_bias: 0.05, orientation_bias: 0.05, base_velocity_bias: 0.1}",
-    "latency": "!RandomLatency {observation_ticks: [0, 2], actuation_ticks: [0, 2], drop_probability: [0.0, 0.3], "
-               "late_probability: [0.0, 0.3], late_ticks: [1, 3]}",
-    "motor_strength": "!RandomMotorStrength {strength: [0.5, 0.9], torque_limit: [0.4, 0.8]}",
-    "payload": "!RandomPayload {mass: [2.0, 5.0], com_offset: [0.05, 0.03, 0.02]}",
-    "ground": "!RandomGround {friction: [0.2, 0.5], slope_deg: [3.0, 8.0]}",
+    "sensor_noise": "!SensorNoise {joint_position_std: !U [0.01, 0.03], joint_velocity_std: !U [0.1, 0.3], "
+                    "gyro_std: !U [0.05, 0.2], orientation_std: !U [0.01, 0.03], base_velocity_std: !U [0.02, 0.05], "
+                    "joint_position_bias: !U [-0.02, 0.02], gyro_bias: !U [-0.05, 0.05], orientation_bias: !U [-0.05, 0.05], "
+                    "base_velocity_bias: !U [-0.1, 0.1]}",
+    "latency": "!Latency {observation_ticks: !U [0, 2], actuation_ticks: !U [0, 2], drop_probability: !U [0.0, 0.3], "
+               "late_probability: !U [0.0, 0.3], late_ticks: !U [1, 3]}",
+    "motor_strength": "!MotorStrength {strength: !U [0.5, 0.9], torque_limit: !U [0.4, 0.8]}",
+    "payload": "!Payload {mass: !U [2.0, 5.0], com_offset: [!U [-0.05, 0.05], !U [-0.03, 0.03], !U [-0.02, 0.02]]}",
+    "ground": "!Ground {friction: !U [0.2, 0.5], slope_deg: !U [3.0, 8.0], slope_direction_deg: !U [0.0, 360.0]}",
 }
-ZERO = ("!RandomSensorNoise {}, !Latency {}, !RandomMotorStrength {}, "
+ZERO = ("!SensorNoise {}, !Latency {}, !MotorStrength {}, "
         "!Payload {mass: 0.0, com_offset: [0.0, 0.0, 0.0]}, !Ground {friction: 0.8}")
 
 
+def _uniform(text: str) -> str:
+    """The injectors above with `!U [a, b]` written out as !Uniform {min: a, max: b}."""
+    return re.sub(r"!U \[([^,\]]+), ([^\]]+)\]", r"!Uniform {min: \1, max: \2}", text)
+
+
 def _trials(extra: str = "") -> list:
-    s = sc.load_scenario(scenario_text=TROT + (f"disturbances: [{extra}]\n" if extra else ""))
+    s = sc.load_scenario(scenario_text=TROT + (f"disturbances: [{_uniform(extra)}]\n" if extra else ""))
     return [dataclasses.replace(s, random_seed=100 + 7 * b) for b in range(N)]
 
 
@@ -75,10 +85,15 @@ def _link_reference(delay, late, p_drop, p_late, draws, U):
 def test_command_link_follows_its_rule(delay, late, p_drop, p_late):
     seeds, ticks = [11, 12, 13], 60
     U = np.random.default_rng(0).uniform(-1, 1, (ticks, 3, 12))
-    link = dist.CommandLink([dist.LatencySpec(0, delay, p_drop, p_late, late)] * 3, seeds, [4] * 3)
-    got = np.stack([link.step(k, U[k]) for k in range(ticks)], axis=1)
+    entry = latency.Latency(0, delay, p_drop, p_late, late)
+    arrivals = np.stack([latency.command_arrivals(entry, seed, 4, ticks) for seed in seeds])
+    state, got = link_core.link_state(3, delay + late + 1, 12), []
+    for k in range(ticks):
+        state, applied = link_core.link_step(state, k, U[k], arrivals[:, k])
+        got.append(applied)
+    got = np.stack(got, axis=1)
     for b, seed in enumerate(seeds):
-        draws = [np.random.default_rng([seed, dist.LINK_STREAM, 4, k]).random() if p_drop + p_late else 1.0 for k in range(ticks)]
+        draws = [np.random.default_rng([seed, LINK_STREAM, 4, k]).random() if p_drop + p_late else 1.0 for k in range(ticks)]
         assert np.array_equal(got[b], _link_reference(delay, late, p_drop, p_late, draws, U[:, b]))
     if p_drop == 1.0:
         assert not got.any()  # nothing ever arrives: the nominal pose
@@ -87,35 +102,35 @@ def test_command_link_follows_its_rule(delay, late, p_drop, p_late):
 
 
 def test_delay_line_per_trial_delays():
-    x0 = np.zeros((3, 2))
-    line = dist.DelayLine([0, 1, 3], x0)
-    outs = []
+    x0, delays = np.zeros((3, 2)), [0, 1, 3]
+    buffer, outs = obs.delay_buffer(x0, delays), []
     for k in range(1, 7):
         x = np.full((3, 2), float(k))
-        outs.append(line.output(x)[:, 0])
-        line.push(x)
+        outs.append(obs.delayed(buffer, x, delays)[:, 0])
+        buffer = obs.push(buffer, x)
     assert np.array_equal(np.array(outs).T, [[1, 2, 3, 4, 5, 6], [0, 1, 2, 3, 4, 5], [0, 0, 0, 1, 2, 3]])
 
 
 def test_corrupt_state_bias_and_rotation(home):
-    zero = dist.NoiseSpec(np.zeros(dist.NOISE_DIM), np.zeros(dist.NOISE_DIM))
-    assert dist.corrupt_state(home, zero, np.random.default_rng(0)) is home
-    bias = np.zeros(dist.NOISE_DIM)
+    zero = np.zeros((1, obs.NOISE_DIM))
+    assert np.array_equal(obs.corrupt(home[None], *obs.noise_parts(zero))[0], home)
+    bias = np.zeros(obs.NOISE_DIM)
     bias[:12], bias[24:27], bias[30:] = 0.01, [0.1, 0.0, 0.0], [0.0, 0.2, 0.0]  # joints, gyro, a 0.2 rad pitch rotation
-    x = dist.corrupt_state(home, dist.NoiseSpec(np.zeros(dist.NOISE_DIM), bias), np.random.default_rng(0))
+    x = obs.corrupt(home[None], *obs.noise_parts(bias[None]))[0]
     assert np.allclose(x[S.JOINT_POS] - home[S.JOINT_POS], 0.01) and np.allclose(x[S.BASE_ANGVEL] - home[S.BASE_ANGVEL], [0.1, 0, 0])
     assert np.linalg.norm(x[S.BASE_QUAT]) == pytest.approx(1.0)
     assert 2 * np.arccos(abs(x[S.BASE_QUAT] @ home[S.BASE_QUAT])) == pytest.approx(0.2, abs=1e-9)
 
 
 def test_plant_params_identity_is_exact_and_payload_is_physical(cfg):
-    identity = dist.PlantParams(np.ones(12), np.ones(12), 0.0, np.zeros(3), None, 0.0, 0.0)
-    m, m0 = dist.apply_plant_params(load_model(cfg), identity), load_model(cfg)
+    identity = ((motor_strength, motor_strength.MotorStrength([1.0], [1.0])), (payload, payload.Payload(0.0, [0.0] * 3)),
+                (ground, ground.Ground(None, 0.0, 0.0)))
+    m, m0 = registry.edit_model(load_model(cfg), identity), load_model(cfg)
     for name in ("body_mass", "body_ipos", "body_inertia", "body_iquat", "body_subtreemass", "geom_friction",
                  "actuator_gainprm", "actuator_biasprm", "actuator_forcerange"):
         assert np.array_equal(getattr(m, name), getattr(m0, name)), name
     offset = np.array([0.04, -0.02, 0.01])
-    m = dist.apply_plant_params(load_model(cfg), identity._replace(payload_mass=3.0, com_offset=offset))
+    m = registry.edit_model(load_model(cfg), ((payload, payload.Payload(3.0, list(offset))),))
     t = body_id(m, "trunk")
     assert m.body_mass[t] == pytest.approx(m0.body_mass[t] + 3.0)
     assert np.allclose(m.body_ipos[t], m0.body_ipos[t] + offset)
@@ -140,15 +155,16 @@ def test_plant_steps_the_edited_model_as_mujoco_does(cfg, mid_stride):
     from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant
 
     u = np.random.default_rng(3).uniform(-1, 1, 12)
-    p = dist.PlantParams(np.linspace(0.4, 0.9, 12), np.full(12, 0.3), 0.0, np.zeros(3), None, 0.0, 0.0)
+    weak = motor_strength.MotorStrength(list(np.linspace(0.4, 0.9, 12)), [0.3])
     states = []
-    for params in (p, p._replace(strength=np.ones(12), torque_limit=np.ones(12))):
-        m = dist.apply_plant_params(load_model(cfg), params)
+    for entry in (weak, motor_strength.MotorStrength([1.0], [1.0])):
+        edits = ((motor_strength, entry),)
+        m = registry.edit_model(load_model(cfg), edits)
         d = mujoco.MjData(m)
         d.qpos, d.qvel = mid_stride[: S.NQ], mid_stride[S.NQ:]
         d.ctrl = cfg.action_to_target(u)
         mujoco.mj_step(m, d, nstep=cfg.substeps)
-        plant = MujocoGo1Plant(cfg, mid_stride, model=dist.apply_plant_params(load_model(cfg), params))
+        plant = MujocoGo1Plant(cfg, mid_stride, model=registry.edit_model(load_model(cfg), edits))
         context = plant.CreateDefaultContext()
         plant.GetInputPort("action").FixValue(context, u)
         x = plant.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[: S.STATE_DIM]

@@ -22,7 +22,7 @@ SPEC = """seed: 3
 push: {magnitude: [0, 300], start_time: [0.2, 0.4], duration: [0.3, 0.3]}
 sweeps:
   payload:
-    disturbance: !RandomPayload {com_offset: [0.03, 0.03, 0.0]}
+    disturbance: !Payload {com_offset: [!Uniform {min: -0.03, max: 0.03}, !Uniform {min: -0.03, max: 0.03}, 0.0]}
     mass: [0, 4]
 """
 

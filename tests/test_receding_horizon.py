@@ -1,10 +1,35 @@
-"""The receding-horizon core (control.receding_horizon) on hand cases: latency, NaN fallback, exhaustion."""
+"""The receding-horizon core (control.receding_horizon) on hand cases: latency, NaN fallback, exhaustion; numpy and
+jax.numpy give the same actions."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from dynaflow_drake.control.receding_horizon import RecedingHorizon
+from dynaflow_drake.control import receding_horizon as rh
 from dynaflow_drake.errors import UserInputError
+
+
+class RecedingHorizon:
+    """The core's functions with their state held, for the hand cases below."""
+
+    def __init__(self, batch, horizon, actions_per_plan, latency_ticks=0, ensemble_plans=1, xp=np, dtype=np.float64):
+        rh.check_timing(horizon, actions_per_plan, latency_ticks, ensemble_plans)
+        self.batch, self.horizon, self.actions_per_plan, self.latency_ticks, self.xp = batch, horizon, actions_per_plan, latency_ticks, xp
+        self.plans = rh.initial(batch, horizon, ensemble_plans, dtype=dtype)
+
+    def wants_plan(self, k):
+        return rh.wants_plan(k, self.actions_per_plan)
+
+    def submit(self, k, actions, ok):
+        self.plans = rh.submit(self.plans, k, actions, ok, self.latency_ticks, self.xp)
+
+    def action(self, k):
+        self.plans, a = rh.action(self.plans, k, self.xp)
+        return np.asarray(a)
+
+    @property
+    def hold_ticks(self):
+        return np.asarray(self.plans.hold_ticks)
 
 
 def coded(plan: int, batch: int = 1, horizon: int = 16) -> np.ndarray:
@@ -58,11 +83,11 @@ def test_state_vector_round_trip_resumes_the_same_actions():
     core = RecedingHorizon(2, 16, 5, latency_ticks=3)
     run(core, 7)  # a pending plan (made at tick 5, due at tick 8) is in flight
     fresh = RecedingHorizon(2, 16, 5, latency_ticks=3)
-    fresh.set_state_vector(core.state_vector())
+    fresh.plans = rh.from_vector(rh.to_vector(core.plans), fresh.plans)
     np.testing.assert_array_equal([fresh.action(k) for k in (7, 8)], [core.action(k) for k in (7, 8)])
     assert fresh.action(8)[0, 0] == 104  # plan 1 (made at 5) index 3
     with pytest.raises(ValueError, match="expected"):
-        fresh.set_state_vector(core.state_vector()[:-1])
+        rh.from_vector(rh.to_vector(core.plans)[:-1], fresh.plans)
 
 
 @pytest.mark.parametrize("apc,latency", [(0, 0), (5, 6), (14, 3), (17, 0)])
@@ -105,10 +130,30 @@ def test_ensemble_state_vector_round_trip():
     core = RecedingHorizon(2, 16, 1, latency_ticks=1, ensemble_plans=4)
     run(core, 9)
     fresh = RecedingHorizon(2, 16, 1, latency_ticks=1, ensemble_plans=4)
-    fresh.set_state_vector(core.state_vector())
+    fresh.plans = rh.from_vector(rh.to_vector(core.plans), fresh.plans)
     np.testing.assert_array_equal(fresh.action(9), core.action(9))
 
 
 def test_ensemble_size_is_checked():
     with pytest.raises(UserInputError, match="ensemble_plans"):
         RecedingHorizon(1, 16, 1, ensemble_plans=0)
+
+
+@pytest.mark.parametrize("ensemble", [1, 3])
+def test_jax_core_gives_numpy_s_actions(ensemble):
+    """The batched executor runs the core in jax.numpy inside its scan, the Drake system in numpy: the same actions, bit
+    for bit with one plan; an ensemble's mean may differ by one float32 rounding (XLA divides by a broadcast count as a
+    multiplication by its reciprocal)."""
+    rng = np.random.default_rng(1)
+    a, b = RecedingHorizon(3, 16, 2, 1, ensemble, dtype=np.float32), RecedingHorizon(3, 16, 2, 1, ensemble, xp=jnp)
+    b.plans = rh.Plans(*(jnp.asarray(x) for x in a.plans))
+    for k in range(30):
+        if a.wants_plan(k):
+            actions, ok = rng.normal(size=(3, 16, 12)).astype(np.float32), rng.random(3) > 0.2
+            a.submit(k, actions, ok)
+            b.submit(k, jnp.asarray(actions), jnp.asarray(ok))
+        if ensemble == 1:
+            np.testing.assert_array_equal(a.action(k), b.action(k))
+        else:
+            np.testing.assert_allclose(a.action(k), b.action(k), rtol=2 ** -23, atol=0)
+    np.testing.assert_array_equal(a.hold_ticks, b.hold_ticks)

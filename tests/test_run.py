@@ -68,7 +68,7 @@ def test_malformed_yaml_exits_2_with_one_line_and_writes_nothing(tmp_path, capsy
 
 
 @pytest.mark.parametrize("override, expected", [
-    ("controller.planner.checkpoint=/nonexistent/ckpt", "controller.planner.checkpoint: DynaFlow checkpoint not found"),
+    ("controller.planner.checkpoint=/nonexistent/ckpt", "controller.planner.checkpoint: checkpoint folder not found"),
     ("robot.model=missing_scene.xml", "robot.model: MJCF model file not found"),
     ("controller.actions_per_plan=twelve", "controller.actions_per_plan: expected int"),
 ])

@@ -5,6 +5,8 @@ from pathlib import Path
 import pytest
 
 from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.disturbances.base import Uniform
+from dynaflow_drake.disturbances.push import Push
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import REPO_ROOT
 
@@ -42,11 +44,11 @@ def test_tags_select_variants_and_dump_round_trips(tmp_path):
 duration: 3
 robot: !MujocoGo1 {observation: {latency_ticks: 1, noise_std: {joint_velocity: 0.1}}}
 controller: !OpenLoopChain {num_actions: 20, planner: {flow_steps: 2}}
-disturbances: [!Push {magnitude: 10}, !RandomPush {magnitude: [5, 6], seed: 3}]
+disturbances: [!Push {magnitude: 10}, !Push {magnitude: !Uniform {min: 5, max: 6}, seed: 3}]
 """)
     s = sc.load_scenario(p)
     assert isinstance(s.controller, sc.OpenLoopChain) and s.controller.planner.flow_steps == 2
-    assert [type(d) for d in s.disturbances] == [sc.Push, sc.RandomPush]
+    assert [type(d) for d in s.disturbances] == [Push, Push] and s.disturbances[1].magnitude == Uniform(5.0, 6.0)
     assert s.robot.observation.noise_std == {"joint_velocity": 0.1}
     again = sc.load_scenario(_write(tmp_path, sc.dump_scenario(s), "dumped.yaml"))
     assert again == s
@@ -63,7 +65,7 @@ def test_set_overrides_keep_the_rest_and_go_through_tagged_fields(tmp_path):
     s = sc.load_scenario(base, overrides=["controller=!HoldPose {}"], scenario_text="{duration: 2, random_seed: 7}")
     assert isinstance(s.controller, sc.HoldPose) and (s.duration, s.random_seed) == (2.0, 7)
     s = sc.load_scenario(base, overrides=["disturbances=[!Push {magnitude: 12}]", "corridor.width=2"])
-    assert s.disturbances == [sc.Push(magnitude=12.0)] and s.corridor == sc.Corridor(width=2.0)
+    assert s.disturbances == [Push(magnitude=12.0)] and s.corridor == sc.Corridor(width=2.0)
 
 
 BAD = {
@@ -84,7 +86,11 @@ BAD = {
     "latency too long": ("controller: !DynaFlow {latency_ticks: 6}\n", "controller.latency_ticks: expected"),
     "unknown noise group": ("robot: !MujocoGo1 {observation: {noise_std: {foo: 1}}}\n", "robot.observation.noise_std.foo"),
     "tag on a plain field": ("corridor: !Corridor {}\n", "corridor: unexpected tag"),
-    "bad range": ("disturbances: [!RandomPush {magnitude: [5, 1]}]\n", "disturbances[0].magnitude: expected a range"),
+    "bad range": ("disturbances: [!Push {magnitude: !Uniform {min: 5, max: 1}}]\n",
+                  "disturbances[0].magnitude: expected a number or !Uniform {min, max} with min <= max"),
+    "untagged range": ("disturbances: [!Push {magnitude: {min: 0, max: 1}}]\n",
+                       "disturbances[0].magnitude: expected float or !Uniform {...}, got a mapping"),
+    "old random tag": ("disturbances: [!RandomPush {}]\n", "disturbances[0]: unknown tag !RandomPush (expected one of !Push,"),
     "failure criterion": ("failure: never\n", "failure: expected one of"),
 }
 

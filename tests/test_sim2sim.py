@@ -13,7 +13,7 @@ from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.sim2sim import gap as G
 from dynaflow_drake.commands.sim2sim import DEFAULT_EXPERT, DEFAULT_SCENARIO
-from dynaflow_drake.sim2sim.run import build_expert_diagram
+from dynaflow_drake.composition.station import build_diagram
 from dynaflow_drake.systems.drake_go1 import DrakeGo1Plant
 from dynaflow_drake.composition import runner
 
@@ -26,8 +26,9 @@ def expert(cfg):
 def test_expert_system_drives_the_station_like_a_manual_rollout(cfg, home, expert):
     """Tick k's action is act(x_k) and the plant applies it over tick k (no extra delay), on the MuJoCo station."""
     scenario = sc.load_scenario(scenario_text="{duration: 0.2, random_seed: 3, plots: false, visualization: {replay_html: false}, "
+                                              f"controller: !Expert {{policy: {DEFAULT_EXPERT}}}, "
                                               "commands: [{gait: trot, velocity: [0.8, 0.0, 0.0]}]}")
-    built, _ = build_expert_diagram(scenario, expert)
+    built = build_diagram(scenario, progress=False, expert=expert)
     logs = runner.simulate(built, progress=False).logs
     carry = expert.init_carry(jax.random.PRNGKey(3), 1)
     x, rollout = home, MujocoRollout(cfg)

@@ -11,7 +11,7 @@ from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot.config import GO1, REPO_ROOT
-from dynaflow_drake.composition.station import build_diagram, make_station, realize_pushes
+from dynaflow_drake.composition.station import build_diagram, make_station, realize_disturbances
 from dynaflow_drake.composition import runner
 from dynaflow_drake.systems.command_source import Segment, command_at
 
@@ -103,7 +103,7 @@ def test_each_shipped_scenario_builds(path):
     assert {"station", "commands", "logger"} <= names
     expected = {sc.DynaFlow: "dynaflow_planner", sc.OpenLoopChain: "open_loop_actions", sc.HoldPose: "hold_pose"}
     assert expected[type(scenario.controller)] in names
-    assert ("pushes" in names) == bool(scenario.disturbances)
+    assert ("disturbance_wrench" in names) == bool(scenario.disturbances)
 
 
 @pytest.mark.parametrize("latency", [0, 2])
@@ -179,8 +179,9 @@ def test_observation_latency_and_noise():
 
 
 def test_pushes_are_seeded_and_act_on_their_ticks():
-    text = "random_seed: {seed}, disturbances: [!RandomPush {{magnitude: [10, 50], start_time: [0.1, 0.3]}}]"
-    a, b, c = (realize_pushes(_scenario(text.format(seed=s))) for s in (1, 1, 2))
+    text = ("random_seed: {seed}, disturbances: [!Push {{magnitude: !Uniform {{min: 10, max: 50}}, "
+            "start_time: !Uniform {{min: 0.1, max: 0.3}}}}]")
+    a, b, c = (realize_disturbances(_scenario(text.format(seed=s)), GO1).pushes() for s in (1, 1, 2))
     assert a == b and a != c
     scenario = _scenario("duration: 0.5, controller: !HoldPose {}, "
                          "disturbances: [!Push {start_time: 0.1, duration: 0.1, magnitude: 30, direction_deg: 90}]")

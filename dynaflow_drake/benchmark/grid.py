@@ -116,26 +116,37 @@ def controller(actions_per_plan: int | None = None, ensemble_plans: int | None =
     return out
 
 
-def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, control: dict = CONTROLLER) -> list:
+def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, control: dict = CONTROLLER,
+                    disturbances: tuple = ()) -> list:
     """The cell's validated trial scenarios (one per seed) driven by the checkpoint under `control` (the corridor:
-    its file's own replanning); no replay, no plots."""
+    its file's own replanning), or for method "expert" by the policy at that path (no corridor: []), each with
+    `disturbances` added to the cell's; no replay, no plots."""
     from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
-    from dynaflow_drake.montecarlo.batched import trial_scenario  # pydrake, JAX: not at CLI startup (the CLI imports this module)
 
     if cell.kind in ("tracking", "switch"):
         base = _tracking_scenario(cell, grid)
     else:
         base = _file_scenario(cell, "push_trial.yaml" if cell.kind == "push" else "open_loop_chain.yaml")
     base.visualization.replay_html, base.plots = False, False
+    base.disturbances = list(base.disturbances) + list(disturbances)
+    if method == "expert":
+        if cell.kind == "corridor":
+            return []
+        base.controller = sc.Expert(policy=checkpoint)
+        return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
     if cell.kind == "corridor":  # open loop: the chain's own planner settings, the benchmark's checkpoint
         base.controller.planner = dataclasses.replace(base.controller.planner, checkpoint=checkpoint,
                                                       flow_steps=control["flow_steps"])
-        out = [dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)]
-        for s in out:
-            sc.validate(s, cfg=sc.robot_config(s))
-        return out
-    base.controller = sc.DynaFlow(latency_ticks=control["latency_ticks"], ensemble_plans=control.get("ensemble_plans", 1))
-    from dynaflow_drake.montecarlo.spec import Config  # pydrake (the scenario schema): not at CLI build time
+        return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
+    base.controller = sc.DynaFlow(planner=sc.PlannerConfig(checkpoint, control["flow_steps"]),
+                                  actions_per_plan=control["actions_per_plan"], latency_ticks=control["latency_ticks"],
+                                  ensemble_plans=control.get("ensemble_plans", 1))
+    return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
 
-    config = Config(method, checkpoint, control["actions_per_plan"], control["flow_steps"])
-    return [trial_scenario(base, config, None, seed) for seed in range(grid.seeds)]
+
+def _validated(trials: list) -> list:
+    from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
+
+    for s in trials:
+        sc.validate(s, cfg=sc.robot_config(s))
+    return trials

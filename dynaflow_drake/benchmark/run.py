@@ -1,6 +1,6 @@
 """Run every checkpoint over every cell of a grid and write results.json, table.md and speed.png.
 
-Backend `batched` (default): a receding-horizon cell's seeds step as one JAX/MJX batch (montecarlo.batched);
+Backend `batched` (default): a receding-horizon cell's seeds step as one JAX/MJX batch (composition.batched);
 `drake`: each trial is a Drake diagram (composition.station.build_diagram, composition.runner). The corridor cell is open
 loop (a chain of plans built before the run, no receding horizon), so both backends run it as a diagram.
 """
@@ -20,14 +20,15 @@ from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.benchmark import grid as G
 from dynaflow_drake.benchmark import report
 from dynaflow_drake.benchmark.metrics import pool, trial_metrics
+from dynaflow_drake.composition.batched import rollout_trials
 from dynaflow_drake.composition.runner import simulate, summarize
 from dynaflow_drake.composition.station import build_diagram, command_segments, load_scenario_planner
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow.checkpoint import MANIFEST, read_manifest
-from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.expert.policy import POLICY_FILE
+from dynaflow_drake.flow.methods import ACTION_METHODS
+from dynaflow_drake.io import resolve_checkpoint, resolve_path, write_bytes_atomic, write_json_atomic
 from dynaflow_drake.machine import machine_info
-from dynaflow_drake.montecarlo.batched import rollout_trials
-from dynaflow_drake.montecarlo.spec import METHODS
 from dynaflow_drake.physics.model import model_hash
 from dynaflow_drake.systems.command_source import command_at
 
@@ -50,21 +51,31 @@ def load_checkpoints(named: dict[str, Path]) -> list[Checkpoint]:
     """Checkpoint facts; refuse a missing folder or one whose method plans no actions (vanilla)."""
     out = []
     for name, path in named.items():
-        path = sc.resolve_path(str(path), f"--checkpoint {name}", "checkpoint folder")
+        path = resolve_checkpoint(path, f"--checkpoint {name}")
         meta = read_manifest(path)
         method = meta["train_config"].get("method")
-        if method not in METHODS:
+        if method not in ACTION_METHODS:
             raise UserInputError(f"--checkpoint {name}: {path} is a {method!r} model, which plans states but no actions; "
-                                 f"closed-loop control needs one of {list(METHODS)} (no tracking controller exists yet)")
+                                 f"closed-loop control needs one of {list(ACTION_METHODS)} (no tracking controller exists yet)")
         sha = hashlib.sha256((path / MANIFEST).read_bytes()).hexdigest()
         out.append(Checkpoint(name, str(path), method, int(meta["step"]), sha, meta.get("param_count")))
     return out
 
 
+def load_experts(named: dict[str, Path]) -> list[Checkpoint]:
+    """Expert policies run as !Expert controllers (method "expert"; the corridor cells, open loop, have none)."""
+    out = []
+    for name, path in named.items():
+        path = resolve_path(str(path), f"--expert {name}", "expert policy")
+        policy = path / POLICY_FILE if path.is_dir() else path
+        out.append(Checkpoint(name, str(path), "expert", 0, hashlib.sha256(policy.read_bytes()).hexdigest(), None))
+    return out
+
+
 def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out: Path, progress: bool = True,
-                  control: dict = G.CONTROLLER) -> dict:
-    """Run the grid for every checkpoint under `control` (grid.controller()); write out/results.json, table.md,
-    speed.png; return results.json's dict."""
+                  control: dict = G.CONTROLLER, disturbances: tuple = ()) -> dict:
+    """Run the grid for every checkpoint under `control` (grid.controller()), each trial with `disturbances` (scenario
+    entries) added; write out/results.json, table.md, speed.png; return results.json's dict."""
     if backend not in BACKENDS:
         raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
     t0 = time.perf_counter()
@@ -74,7 +85,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     for ck in checkpoints:
         for cell in cells:
             bar.set_postfix_str(f"{ck.name}: {cell.name}")
-            trials = G.trial_scenarios(cell, grid, ck.path, ck.method, control)
+            trials = G.trial_scenarios(cell, grid, ck.path, ck.method, control, disturbances)
             batched = backend == "batched" and cell.kind != "corridor"
             outcomes = _run_batched(trials, progress) if batched else [_run_drake(t, planners) for t in trials]
             for trial, (X, extra) in zip(trials, outcomes):
@@ -85,11 +96,12 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     bar.close()
     rows = [{"checkpoint": ck.name, "cell": c.name, "kind": c.kind, "gait": c.gait, "command": list(c.velocity),
              **pool([r for r in records if r["checkpoint"] == ck.name and r["cell"] == c.name])}
-            for c in cells for ck in checkpoints]
+            for c in cells for ck in checkpoints if any(r["checkpoint"] == ck.name and r["cell"] == c.name for r in records)]
     results = {
         "protocol": {
             "grid": grid.name, "grid_definition": dataclasses.asdict(grid), "cells": [dataclasses.asdict(c) for c in cells],
             "seeds": list(range(grid.seeds)), "backend": backend, "controller": dict(control),
+            "disturbances": [{"tag": type(d).__name__, **dataclasses.asdict(d)} for d in disturbances],
             "control_dt": cfg.control_dt, "ramp_s": G.RAMP_S,
             "settle_s": grid.settle_s, "start": "the robot model's keyframe (standing)", "robot_model_hash": model_hash(cfg),
             "checkpoints": [dataclasses.asdict(ck) for ck in checkpoints], "machine": machine_info(),

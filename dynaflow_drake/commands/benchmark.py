@@ -7,6 +7,8 @@ from pathlib import Path
 
 from dynaflow_drake.benchmark.grid import GRIDS, controller, describe
 from dynaflow_drake.commands.eval import parse_checkpoints
+from dynaflow_drake.errors import UserInputError
+
 
 def register(subparsers, bench) -> None:
     grids = "; ".join(describe(g) for g in GRIDS.values())
@@ -15,8 +17,13 @@ def register(subparsers, bench) -> None:
     c = sub.add_parser("closed-loop", help="survival, speed tracking, drift and gait pattern under receding-horizon control",
                        description="Run each checkpoint's receding-horizon controller from standing over a grid of cells "
                                    "and seeds; write results.json, table.md and speed.png into --out. Grids: " + grids + ".")
-    c.add_argument("--checkpoint", action="append", required=True, metavar="NAME=PATH",
+    c.add_argument("--checkpoint", action="append", default=[], metavar="NAME=PATH",
                    help="a checkpoint folder and its label (repeat to compare; a dynaflow or sa model)")
+    c.add_argument("--expert", action="append", default=[], metavar="NAME=POLICY",
+                   help="an expert policy (expert_policy.npz or its folder) run as an !Expert controller (repeat; no "
+                        "corridor cells: they are open loop)")
+    c.add_argument("--disturbance", action="append", default=[], metavar="YAML",
+                   help="a disturbance entry added to every trial, e.g. '!Payload {mass: 2.0}'")
     c.add_argument("--backend", choices=("batched", "drake"), default="batched",
                    help="batched: a cell's seeds as one JAX/MJX batch (default); drake: a Drake diagram per trial")
     c.add_argument("--grid", choices=tuple(GRIDS), default="full", help="which grid (default full; quick runs in a few "
@@ -39,11 +46,18 @@ def register(subparsers, bench) -> None:
 
 
 def _closed_loop(args) -> int:
-    from dynaflow_drake.benchmark.run import load_checkpoints, run_benchmark  # pydrake, JAX: only for this command
+    from dynaflow_drake.benchmark.run import load_checkpoints, load_experts, run_benchmark  # pydrake, JAX: only for this command
+    from dynaflow_drake.composition.scenario import parse_entry_text  # pydrake: only for this command
 
     control = controller(args.actions_per_plan, args.ensemble_plans)
-    checkpoints = load_checkpoints(parse_checkpoints(args.checkpoint))
-    results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress, control)
+    named, experts = parse_checkpoints(args.checkpoint), parse_checkpoints(args.expert)
+    if not named and not experts:
+        raise UserInputError("expected at least one --checkpoint NAME=PATH or --expert NAME=POLICY")
+    if set(named) & set(experts):
+        raise UserInputError(f"--expert: name {sorted(set(named) & set(experts))[0]!r} is also a --checkpoint's; pick distinct names")
+    checkpoints = load_checkpoints(named) + load_experts(experts)
+    disturbances = tuple(parse_entry_text(text, f"--disturbance {text}") for text in args.disturbance)
+    results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress, control, disturbances)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"{len(results['trials'])} trials in {results['wall_s']:.1f} s; wrote {args.out}/results.json, table.md, speed.png")
     return 0

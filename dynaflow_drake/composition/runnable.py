@@ -7,6 +7,7 @@ from pathlib import Path
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.composition.station import initial_state
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import resolve_checkpoint, resolve_path
 from dynaflow_drake.flow.checkpoint import read_manifest
 
 CHECKPOINT_KEY = "controller.planner.checkpoint"
@@ -24,8 +25,10 @@ def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
             initial_state(robot, cfg)  # the dataset entry exists and fits the model
         if hasattr(robot, "validate"):  # the robot's own settings (hardware network and limits, Drake plant)
             robot.validate()
-        if not isinstance(scenario.controller, sc.HoldPose):
-            checkpoint = sc.resolve_path(scenario.controller.planner.checkpoint, CHECKPOINT_KEY, "DynaFlow checkpoint")
+        if isinstance(scenario.controller, sc.Expert):
+            resolve_path(scenario.controller.policy, "controller.policy", "expert policy")
+        elif not isinstance(scenario.controller, sc.HoldPose):
+            checkpoint = resolve_checkpoint(scenario.controller.planner.checkpoint, CHECKPOINT_KEY)
             _check_checkpoint(checkpoint)
     except UserInputError as e:
         raise UserInputError(f"{scenario_path}: {e}") from None

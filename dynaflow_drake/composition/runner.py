@@ -11,6 +11,8 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from tqdm import tqdm
 
+from dynaflow_drake.control import judge
+from dynaflow_drake.disturbances import push
 from dynaflow_drake.hardware.report import hardware_summary
 from dynaflow_drake.hardware.station import hardware_simulator_config
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
@@ -18,9 +20,6 @@ from dynaflow_drake.robot import failure
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.systems import visualization as vis
 from dynaflow_drake.systems.planner_system import STATUS
-
-PROGRESS_STEPS = 100  # simulated time advances in this many chunks (progress bar, failure check)
-
 
 @dataclasses.dataclass
 class RunResult:
@@ -76,14 +75,14 @@ def simulate(built, duration: float | None = None, progress: bool = True, live: 
 
 
 def _advance(sim, built, duration: float, progress: bool) -> bool:
-    """AdvanceTo in PROGRESS_STEPS chunks with a progress bar; True if stopped early by a failure."""
+    """AdvanceTo each of the failure judge's check times with a progress bar; True if stopped early by a failure."""
     height, up_z = failure.failure_limits(built.cfg, built.scenario.failure)
     station_context = built.station.GetMyContextFromRoot(sim.get_context())
     state_port = built.station.GetOutputPort("true_state" if built.is_sim else "state_estimated")
     sim.Initialize()
     with tqdm(total=duration, desc="simulating", unit="sim s", disable=not progress,
               bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s [{elapsed}<{remaining}]") as bar:
-        for target in np.linspace(0.0, duration, PROGRESS_STEPS + 1)[1:]:
+        for target in judge.check_times(duration):  # the failure judge's checks (control.judge)
             sim.AdvanceTo(float(target))
             bar.update(float(target) - bar.n)
             if built.scenario.stop_on_failure and S.failed(np.asarray(state_port.Eval(station_context)), height, up_z):
@@ -100,10 +99,8 @@ def summarize(built, result: RunResult) -> dict:
     scenario, cfg = built.scenario, built.cfg
     times, X = result.states()
     height, up_z = failure.failure_limits(built.cfg, built.scenario.failure)
-    failed = S.failed(X, height, up_z)
-    yaw0 = float(S.yaw(X[0]))
-    rot = np.array([[np.cos(yaw0), np.sin(yaw0)], [-np.sin(yaw0), np.cos(yaw0)]])
-    rel = (X[:, :2] - X[0, :2]) @ rot.T  # [forward, lateral] in the start frame
+    judged = judge.outcome(times, X, height, up_z)
+    rel = judge.start_frame(X)  # [forward, lateral] in the start frame
     duration = result.sim_time
     command = result.logs["command"]
     v_body = S.body_linear_velocity(X[:-1])[:, 0]
@@ -112,17 +109,17 @@ def summarize(built, result: RunResult) -> dict:
     summary = {
         "scenario": scenario.description,
         "controller": type(scenario.controller).__name__,
-        "survived": bool(not failed.any()),
-        "fall_time": float(times[np.argmax(failed)]) if failed.any() else None,
+        "survived": judged["survived"],
+        "fall_time": judged["fall_time"],
         "stopped_early": result.stopped_early,
         "duration": duration,
         "requested_duration": scenario.duration,
-        "distance": float(rel[-1, 0]),
+        "distance": judged["distance"],
         "lateral_deviation": float(np.abs(rel[:, 1]).max()),
         "mean_forward_speed": float(rel[-1, 0] / duration) if duration > 0 else 0.0,
         "commanded_forward_speed": float(command[:, 1].mean()) if len(command) else 0.0,
         "forward_speed_rmse": float(np.sqrt(np.mean((v_body - command[:, 1]) ** 2))) if len(command) else None,
-        "base_height_min": float(X[:, 2].min()),
+        "base_height_min": judged["base_height_min"],
         "base_height_max": float(X[:, 2].max()),
         "max_abs_pitch_deg": float(np.degrees(np.abs(S.pitch(X)).max())),
         "realtime_factor": duration / result.wall_s if result.wall_s > 0 else None,
@@ -134,7 +131,7 @@ def summarize(built, result: RunResult) -> dict:
         "planner_status": result.planner_status,
         "planner_warm_up_ms": getattr(built.planner_system, "warm_up_ms", None),
         "checkpoint": str(built.checkpoint) if built.checkpoint is not None else None,
-        "pushes": [p._asdict() for p in built.pushes],
+        "pushes": [push.record(p) for p in built.pushes],
         "model": cfg.model_path,
     }
     if built.chain is not None:

@@ -2,7 +2,8 @@
 
 A scenario file is one YAML mapping of `Scenario` fields. Variant fields are chosen by YAML tag:
 `robot: !MujocoGo1 {...}` (later `!Go1Hardware {...}`), `controller: !DynaFlow {...}` /
-`!OpenLoopChain {...}` / `!HoldPose {}`, `disturbances: [!Push {...}, !RandomPush {...}]`.
+`!OpenLoopChain {...}` / `!HoldPose {}`, `disturbances: [!Push {...}, !Latency {...}]` (the kinds of
+disturbances.registry; a value that varies per run is `!Uniform {min, max}`).
 Before Drake builds the objects, the raw YAML is checked against the schema (config_schema, the checker
 of every config file) so that every mistake (unknown key, wrong type, unknown tag) is one line naming
 the file and the key path.
@@ -20,10 +21,14 @@ from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_data, yaml
 from dynaflow_drake import yaml_input
 from dynaflow_drake.config_schema import DRAKE, check, describe, fail, hints, strip_optional, union_options
 from dynaflow_drake.data.conditioning import GAITS
+from dynaflow_drake.disturbances import registry
+from dynaflow_drake.disturbances.push import Push
+from dynaflow_drake.disturbances.registry import Disturbance
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import resolve_path
 from dynaflow_drake.hardware.config import Go1Hardware  # the `!Go1Hardware` robot is the hardware station's config
 from dynaflow_drake.robot import state as S
-from dynaflow_drake.robot.config import GO1, REPO_ROOT, Go1Config
+from dynaflow_drake.robot.config import GO1, Go1Config
 
 FAILURE_CRITERIA = ("tracking", "push")  # -> Go1Config.fail_height_tracking / fail_height_push
 
@@ -124,6 +129,14 @@ class OpenLoopChain:
 
 
 @dc.dataclass
+class Expert:
+    """A trained expert policy (expert.policy: `policy` is its expert_policy.npz or the folder holding it) acting on
+    `state_estimated` at every control tick, e.g. the PPO expert behind the data (the same timing as !DynaFlow)."""
+
+    policy: str = "models/expert"
+
+
+@dc.dataclass
 class HoldPose:
     """No planner: the action is zero (the nominal pose) at every tick."""
 
@@ -137,167 +150,6 @@ class CommandSegment:
     gait: str = "trot"
     velocity: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
     ramp_time: float = 0.0
-
-
-@dc.dataclass
-class Push:
-    """A horizontal force of `magnitude` N on the trunk CoM, direction in the world xy plane (0 deg = +x,
-    90 deg = +y), applied on the control ticks in [start_time, start_time + duration)."""
-
-    start_time: float = 1.0
-    duration: float = 0.1
-    magnitude: float = 50.0
-    direction_deg: float = 90.0
-
-
-@dc.dataclass
-class RandomPush:
-    """A Push whose values are drawn uniformly from [min, max] ranges. `seed` None: derived from the
-    scenario's random_seed and the entry's index, so a trial is reproducible from random_seed alone."""
-
-    magnitude: typing.List[float] = dc.field(default_factory=lambda: [0.0, 50.0])
-    direction_deg: typing.List[float] = dc.field(default_factory=lambda: [0.0, 360.0])
-    start_time: typing.List[float] = dc.field(default_factory=lambda: [1.0, 2.0])
-    duration: typing.List[float] = dc.field(default_factory=lambda: [0.1, 0.1])
-    seed: typing.Optional[int] = None
-
-
-@dc.dataclass
-class SensorNoise:
-    """Noise on the planner's state estimate only (plant, logger and failure test see the true state): at each
-    control tick, per component, bias + N(0, std^2), all times `scale`. Channels: joint encoders (rad, rad/s),
-    IMU gyro (body-frame base angular velocity, rad/s), orientation (a rotation vector in the body frame, rad,
-    applied to the base quaternion), base linear velocity (m/s). A bias list: one value for all components, or
-    one per component (12 joints, 3 axes); empty: 0."""
-
-    scale: float = 1.0
-    joint_position_std: float = 0.0
-    joint_velocity_std: float = 0.0
-    gyro_std: float = 0.0
-    orientation_std: float = 0.0
-    base_velocity_std: float = 0.0
-    joint_position_bias: typing.List[float] = dc.field(default_factory=list)
-    joint_velocity_bias: typing.List[float] = dc.field(default_factory=list)
-    gyro_bias: typing.List[float] = dc.field(default_factory=list)
-    orientation_bias: typing.List[float] = dc.field(default_factory=list)
-    base_velocity_bias: typing.List[float] = dc.field(default_factory=list)
-
-
-@dc.dataclass
-class RandomSensorNoise:
-    """A SensorNoise drawn once per run: each std uniformly from its [min, max] range, each bias component
-    uniformly from [-max, max] of its `*_bias` value. `seed` as in RandomPush."""
-
-    scale: float = 1.0
-    joint_position_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    joint_velocity_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    gyro_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    orientation_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    base_velocity_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    joint_position_bias: float = 0.0
-    joint_velocity_bias: float = 0.0
-    gyro_bias: float = 0.0
-    orientation_bias: float = 0.0
-    base_velocity_bias: float = 0.0
-    seed: typing.Optional[int] = None
-
-
-@dc.dataclass
-class Latency:
-    """The link between planner and robot, in control ticks: the planner sees the state estimate of
-    `observation_ticks` ticks ago; the action sent at tick k reaches the plant at tick k + `actuation_ticks`,
-    or never (probability `drop_probability`), or `late_ticks` later still (probability `late_probability`).
-    On each tick the plant applies the newest action arriving on it; with none arriving it keeps the last one,
-    and a late action overwrites newer ones (the last command received stays applied, as in the Go1 emulator,
-    hardware/emulator.py); 0 before the first arrives."""
-
-    observation_ticks: int = 0
-    actuation_ticks: int = 0
-    drop_probability: float = 0.0
-    late_probability: float = 0.0
-    late_ticks: int = 1
-
-
-@dc.dataclass
-class RandomLatency:
-    """A Latency drawn once per run: tick counts uniformly from integer [min, max] ranges (both included),
-    probabilities uniformly from [min, max]. `seed` as in RandomPush."""
-
-    observation_ticks: typing.List[int] = dc.field(default_factory=lambda: [0, 0])
-    actuation_ticks: typing.List[int] = dc.field(default_factory=lambda: [0, 0])
-    drop_probability: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    late_probability: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    late_ticks: typing.List[int] = dc.field(default_factory=lambda: [1, 1])
-    seed: typing.Optional[int] = None
-
-
-@dc.dataclass
-class MotorStrength:
-    """Each motor's torque times `strength` and its torque limit times `torque_limit` (factors: one for all
-    joints or 12 in joint order FR, FL, RR, RL x hip, thigh, calf): tau = clip(strength (PD torque),
-    +-torque_limit x the model's limit)."""
-
-    strength: typing.List[float] = dc.field(default_factory=lambda: [1.0])
-    torque_limit: typing.List[float] = dc.field(default_factory=lambda: [1.0])
-
-
-@dc.dataclass
-class RandomMotorStrength:
-    """A MotorStrength drawn once per run, each joint's factors uniformly from the [min, max] ranges."""
-
-    strength: typing.List[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    torque_limit: typing.List[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    seed: typing.Optional[int] = None
-
-
-@dc.dataclass
-class Payload:
-    """`mass` kg fixed to the trunk as a point mass placed so that the trunk's centre of mass moves by
-    `com_offset` (m, trunk frame); the trunk's inertia gains the point mass's. mass 0: the centre of mass
-    moves and the inertia stays."""
-
-    mass: float = 0.0
-    com_offset: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-
-@dc.dataclass
-class RandomPayload:
-    """A Payload drawn once per run: mass uniformly from [min, max], each com_offset axis from [-max, max]."""
-
-    mass: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    com_offset: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    seed: typing.Optional[int] = None
-
-
-@dc.dataclass
-class Ground:
-    """The sliding friction coefficient of the foot-floor contacts (None: the model's), and a slope of
-    `slope_deg` going down towards `slope_direction_deg` (world xy plane, 0 = +x), simulated as gravity
-    tilted by that angle: the state stays relative to the ground plane."""
-
-    friction: typing.Optional[float] = None
-    slope_deg: float = 0.0
-    slope_direction_deg: float = 0.0
-
-
-@dc.dataclass
-class RandomGround:
-    """A Ground drawn once per run, each value uniformly from its [min, max] range (friction []: the model's)."""
-
-    friction: typing.List[float] = dc.field(default_factory=list)
-    slope_deg: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    slope_direction_deg: typing.List[float] = dc.field(default_factory=lambda: [0.0, 360.0])
-    seed: typing.Optional[int] = None
-
-
-Disturbance = typing.Union[Push, RandomPush, SensorNoise, RandomSensorNoise, Latency, RandomLatency, MotorStrength,
-                           RandomMotorStrength, Payload, RandomPayload, Ground, RandomGround]
-# Entries of one kind (a fixed type and its Random variant): at most one per scenario, pushes excepted.
-DISTURBANCE_KINDS = {SensorNoise: "sensor_noise", RandomSensorNoise: "sensor_noise", Latency: "latency",
-                     RandomLatency: "latency", MotorStrength: "motor_strength", RandomMotorStrength: "motor_strength",
-                     Payload: "payload", RandomPayload: "payload", Ground: "ground", RandomGround: "ground"}
-PLANT_KINDS = ("motor_strength", "payload", "ground")  # change the MuJoCo model: !MujocoGo1 only
-PLANNER_INPUT_KINDS = ("sensor_noise",)  # act on the planner's input: !DynaFlow only
 
 
 @dc.dataclass
@@ -330,7 +182,7 @@ class Scenario:
     failure: str = "tracking"
     stop_on_failure: bool = True
     robot: typing.Union[MujocoGo1, Go1Hardware, DrakeGo1] = dc.field(default_factory=MujocoGo1)
-    controller: typing.Union[DynaFlow, OpenLoopChain, HoldPose] = dc.field(default_factory=DynaFlow)
+    controller: typing.Union[DynaFlow, OpenLoopChain, Expert, HoldPose] = dc.field(default_factory=DynaFlow)
     commands: typing.List[CommandSegment] = dc.field(default_factory=lambda: [CommandSegment()])
     disturbances: typing.List[Disturbance] = dc.field(default_factory=list)
     corridor: typing.Optional[Corridor] = None
@@ -433,17 +285,6 @@ def _load_layer(text: str, source: str, defaults: Scenario, require_content: boo
 # --------------------------------------------------------------------------- semantic checks
 
 
-def resolve_path(value: str, key: str, what: str) -> Path:
-    """An existing file or folder: absolute, or relative to the current directory, then the repo root."""
-    p = Path(value).expanduser()
-    candidates = [p] if p.is_absolute() else list(dict.fromkeys([Path.cwd() / p, REPO_ROOT / p]))  # cwd may be the root
-    for c in candidates:
-        if c.exists():
-            return c.resolve()
-    tried = " or ".join(str(c) for c in candidates)
-    raise UserInputError(f"{key}: {what} not found: {value} (looked for {tried})")
-
-
 def robot_config(scenario: Scenario) -> Go1Config:
     """The Go1Config of the scenario's robot (model file and keyframe from the scenario)."""
     robot = scenario.robot
@@ -499,6 +340,9 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
 def _validate_controller(c, need, cfg: Go1Config) -> None:
     if isinstance(c, HoldPose):
         return
+    if isinstance(c, Expert):
+        need(bool(c.policy), "controller.policy", "an expert policy file or folder", c.policy)
+        return
     need(c.planner.flow_steps >= 1, "controller.planner.flow_steps", ">= 1", c.planner.flow_steps)
     if isinstance(c, DynaFlow):
         need(c.actions_per_plan >= 1, "controller.actions_per_plan", ">= 1", c.actions_per_plan)
@@ -522,105 +366,29 @@ def _validate_controller(c, need, cfg: Go1Config) -> None:
 
 
 def validate_disturbances(scenario: Scenario, need) -> None:
-    """The `disturbances` entries: values, at most one entry per kind, and what the robot/controller allow."""
+    """The `disturbances` entries: each kind's value checks, at most one entry per kind (pushes excepted), and what
+    the robot and controller must be for the attach points an entry uses."""
     seen = {}
     for i, d in enumerate(scenario.disturbances):
-        key = f"disturbances[{i}]"
-        check_disturbance(d, key, need)
-        kind = DISTURBANCE_KINDS.get(type(d))
-        if kind is None:
-            continue
-        need(kind not in seen, key, f"at most one {kind} entry (another is {seen.get(kind)})", f"!{type(d).__name__}")
-        seen[kind] = key
-        if kind in PLANT_KINDS:
+        key, kind = f"disturbances[{i}]", registry.kind_of(d)
+        kind.check(d, key, need)
+        if not kind.REPEATABLE:
+            need(kind.NAME not in seen, key, f"at most one {kind.NAME} entry (another is {seen.get(kind.NAME)})",
+                 f"!{type(d).__name__}")
+            seen[kind.NAME] = key
+        acts = kind.acts_on(d)
+        if "model" in acts:
             need(isinstance(scenario.robot, MujocoGo1), key, "a !MujocoGo1 robot (it changes the MuJoCo model)",
                  f"!{type(d).__name__} with !{type(scenario.robot).__name__}")
-        observes = kind in PLANNER_INPUT_KINDS or (kind == "latency" and max(_as_list(d.observation_ticks)) > 0)
-        if observes:
-            need(isinstance(scenario.controller, DynaFlow), key, "a !DynaFlow controller (it acts on the planner's input)",
+        if "observation" in acts:
+            need(isinstance(scenario.controller, (DynaFlow, Expert)), key,
+                 "a !DynaFlow or !Expert controller (it acts on the controller's input)",
                  f"!{type(d).__name__} with !{type(scenario.controller).__name__}")
-
-
-def _as_list(v) -> list:
-    return list(v) if isinstance(v, list) else [v]
 
 
 def check_disturbance(d, key: str, need) -> None:
     """Value checks of one disturbance entry; `need(cond, key, expected, got)` raises."""
-    def rng(name: str, lo: float = 0.0, hi: float = math.inf, integer: bool = False) -> None:
-        r = getattr(d, name)
-        ok = len(r) == 2 and lo <= r[0] <= r[1] <= hi and all(math.isfinite(x) for x in r)
-        if integer:
-            ok = ok and all(float(x).is_integer() for x in r)
-        need(ok, f"{key}.{name}", f"a range [min, max] with {lo:g} <= min <= max <= {hi:g}" + (" (integers)" if integer else ""), r)
-
-    def val(name: str, lo: float = 0.0, hi: float = math.inf) -> None:
-        v = getattr(d, name)
-        need(math.isfinite(v) and lo <= v <= hi, f"{key}.{name}", f"a number in [{lo:g}, {hi:g}]", v)
-
-    def per(name: str, n: int, lo: float = -math.inf, may_be_empty: bool = True) -> None:
-        v = getattr(d, name)
-        sizes = (0, 1, n) if may_be_empty else (1, n)
-        need(len(v) in sizes and all(math.isfinite(x) and x >= lo for x in v), f"{key}.{name}",
-             f"1 or {n} values" + (f" >= {lo:g}" if lo > -math.inf else ""), v)
-
-    if isinstance(d, Push):
-        need(d.duration > 0 and d.magnitude >= 0, key, "duration > 0 and magnitude >= 0", f"duration={d.duration}, magnitude={d.magnitude}")
-    elif isinstance(d, RandomPush):
-        for name in ("magnitude", "direction_deg", "start_time", "duration"):
-            rng(name, -math.inf if name == "direction_deg" else 0.0)
-        need(d.duration[0] > 0, f"{key}.duration", "a range with min > 0", d.duration)
-    elif isinstance(d, SensorNoise):
-        val("scale")
-        for ch, n in _NOISE_CHANNELS.items():
-            val(f"{ch}_std")
-            per(f"{ch}_bias", n)
-    elif isinstance(d, RandomSensorNoise):
-        val("scale")
-        for ch in _NOISE_CHANNELS:
-            rng(f"{ch}_std")
-            val(f"{ch}_bias")
-    elif isinstance(d, Latency):
-        for name in ("observation_ticks", "actuation_ticks"):
-            val(name)
-        val("late_ticks", 1)
-        val("drop_probability", 0, 1)
-        val("late_probability", 0, 1)
-        need(d.drop_probability + d.late_probability <= 1, key, "drop_probability + late_probability <= 1",
-             d.drop_probability + d.late_probability)
-    elif isinstance(d, RandomLatency):
-        for name in ("observation_ticks", "actuation_ticks"):
-            rng(name, integer=True)
-        rng("late_ticks", 1, integer=True)
-        rng("drop_probability", 0, 1)
-        rng("late_probability", 0, 1)
-        need(d.drop_probability[1] + d.late_probability[1] <= 1, key, "max drop_probability + max late_probability <= 1",
-             d.drop_probability[1] + d.late_probability[1])
-    elif isinstance(d, MotorStrength):
-        per("strength", 12, 0.0, may_be_empty=False)
-        per("torque_limit", 12, 0.0, may_be_empty=False)
-    elif isinstance(d, RandomMotorStrength):
-        rng("strength")
-        rng("torque_limit")
-    elif isinstance(d, Payload):
-        val("mass")
-        need(len(d.com_offset) == 3 and all(math.isfinite(x) for x in d.com_offset), f"{key}.com_offset", "3 values (m)", d.com_offset)
-    elif isinstance(d, RandomPayload):
-        rng("mass")
-        need(len(d.com_offset) == 3 and all(0 <= x < math.inf for x in d.com_offset), f"{key}.com_offset",
-             "3 maxima >= 0 (m)", d.com_offset)
-    elif isinstance(d, Ground):
-        need(d.friction is None or (math.isfinite(d.friction) and d.friction > 0), f"{key}.friction", "> 0 (or null)", d.friction)
-        val("slope_deg", 0, 45)
-        need(math.isfinite(d.slope_direction_deg), f"{key}.slope_direction_deg", "a finite angle", d.slope_direction_deg)
-    elif isinstance(d, RandomGround):
-        if d.friction:
-            rng("friction", 1e-6)
-        rng("slope_deg", 0, 45)
-        rng("slope_direction_deg", -math.inf)
-
-
-_NOISE_CHANNELS = {"joint_position": 12, "joint_velocity": 12, "gyro": 3, "orientation": 3, "base_velocity": 3}
+    registry.kind_of(d).check(d, key, need)
 
 
 def parse_disturbance(raw, source: str, key: str):
@@ -637,22 +405,23 @@ def parse_disturbance(raw, source: str, key: str):
     return entry
 
 
+def parse_entry_text(text: str, source: str):
+    """One disturbance entry from its YAML text (e.g. a command-line option), checked as parse_disturbance checks it."""
+    yaml_input.check_text(text, source)
+    try:
+        raw = yaml_load_data(text, private=True)
+    except yaml.YAMLError as e:
+        raise yaml_input.yaml_error(source, e, "expected one tagged entry, e.g. !Push {magnitude: 40}; ") from None
+    return parse_disturbance(raw, source, "entry")
+
+
 @dc.dataclass
 class _DisturbanceEntry:
     entry: Disturbance = dc.field(default_factory=Push)
 
 
+_resolve_field_types(_DisturbanceEntry, set())
+
+
 def _dump_entry(raw) -> str:
     return yaml_dump({"entry": raw})
-
-
-def with_value(entry, field: str, value: float):
-    """A copy of a disturbance entry with one numeric field set to `value`: a number field to it, a range of a
-    Random* entry to [value, value], a per-component list to [value]."""
-    t = strip_optional(hints(type(entry))[field])
-    if typing.get_origin(t) in (list, typing.List):
-        v = int(value) if typing.get_args(t)[0] is int else float(value)
-        new = [v, v] if type(entry).__name__.startswith("Random") else [v]
-    else:
-        new = int(value) if t is int else float(value)
-    return dc.replace(entry, **{field: new})

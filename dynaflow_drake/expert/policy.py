@@ -104,6 +104,7 @@ class TrainedExpert:
         self.cfg = cfg
         self.spec = O.ExpertSpec.from_dict(meta["spec"], source=f"{source}: meta.spec")
         self.name = f"ppo:{Path(source).name}"
+        self.source = source
         self.gaits = self.spec.gaits
         self.gait_ids = O.supported_gait_ids(self.spec)
         self.command_range = (self.spec.command_low, self.spec.command_high)

@@ -19,6 +19,7 @@ from dynaflow_drake.flow.dit import DiT1D, DiTConfig
 from dynaflow_drake.robot import state as S
 
 METHODS = ("dynaflow", "vanilla", "sa")
+ACTION_METHODS = ("dynaflow", "sa")  # whose plans carry actions: closed-loop control executes them
 
 
 @dataclasses.dataclass(frozen=True)

@@ -53,11 +53,18 @@ def check_planner_robot(planner_cfg: Go1Config, horizon: int, cfg: Go1Config, wh
         raise UserInputError(f"{where}: expected horizon {cfg.horizon}, got {horizon}")
 
 
+def row_noise(model: FlowModel, keys):
+    """Z_0 (B, H, flow_dim) with row b drawn from the integer key keys[b]: a batch of B plans whose noise equals B
+    single plans' with those keys."""
+    return jax.vmap(lambda k: initial_noise(model, jax.random.PRNGKey(k), 1)[0])(keys)
+
+
 class FlowPlanner:
-    """Sampling from a trained model with a fixed batch size; `plan` for one state, `plan_batch` for many."""
+    """Sampling from a trained model with a fixed batch size; `plan` for one state, `plan_batch` for many, and
+    `sample_actions`, the same sampling as a pure JAX function (the batched executor traces it into its loop)."""
 
     def __init__(self, ckpt: Checkpoint, flow_steps: int = 1, fixed_noise_seed: int | None = None, batch: int = 1,
-                 c_rollout: bool | None = None):
+                 c_rollout: bool | None = None, warm_up: bool = True):
         if flow_steps < 1:
             raise UserInputError(f"flow_steps: expected >= 1, got {flow_steps}")
         self.model = model_from_checkpoint(ckpt)
@@ -74,20 +81,39 @@ class FlowPlanner:
         self._c_rollout = MujocoRollout(self.cfg) if use_mujoco_c(c_rollout) and self.method == "dynaflow" else None
         final = self._c_rollout is None
         self._sample = jax.jit(lambda params, x0, c, z0: sample(model, params, x0, c, z0, flow_steps, final_rollout=final))
-        home = keyframe_state(self.cfg)
-        self.plan_batch(np.tile(home, (batch, 1)), np.zeros((batch, COND_DIM)))  # compile now, not on the first tick
+        self._row_noise = jax.jit(lambda keys: row_noise(model, keys))
+        if warm_up:
+            home = keyframe_state(self.cfg)
+            self.plan_batch(np.tile(home, (batch, 1)), np.zeros((batch, COND_DIM)))  # compile now, not on the first tick
 
-    def _noise(self, key):
+    @property
+    def params(self):
+        """The EMA weights on device (an argument of sample_actions)."""
+        return self._params
+
+    def sample_actions(self, params, x0, c, keys):
+        """Pure JAX: actions (B, H, 12) of plans from x0 (B, 37) float32 with the base xy at the origin and c (B, 39),
+        row b's noise from the integer key keys[b] (row_noise), and whether each plan is finite (B,). The last Euler
+        step's rollout is skipped (the executor's plant rolls the actions out)."""
+        states, actions = sample(self.model, params, x0, c, row_noise(self.model, keys), self.flow_steps, final_rollout=False)
+        finite = jnp.isfinite(actions).all(axis=(1, 2))
+        return actions, finite if states is None else finite & jnp.isfinite(states).all(axis=(1, 2))
+
+    def _noise(self, key, keys):
         if self._fixed is not None:
             return self._fixed
+        if keys is not None:
+            return self._row_noise(jnp.asarray(np.asarray(keys, np.uint32)))
         if key is None:
             self._key, key = jax.random.split(self._key)
         elif isinstance(key, int):
             key = jax.random.PRNGKey(key)
         return initial_noise(self.model, key, self.batch)
 
-    def plan_batch(self, x0: np.ndarray, c: np.ndarray, key=None):
-        """x0 (batch, 37), c (batch, 39) -> states (batch, H, 37), actions (batch, H, 12) (None for vanilla)."""
+    def plan_batch(self, x0: np.ndarray, c: np.ndarray, key=None, keys=None):
+        """x0 (batch, 37), c (batch, 39) -> states (batch, H, 37), actions (batch, H, 12) (None for vanilla).
+        Noise: one key for the batch's draw (`key`: an int or PRNGKey; None: the next of the planner's own), or one
+        integer key per row (`keys`, see row_noise); a fixed_noise_seed planner always uses its one sample."""
         S.check_state(x0, "x0", batch=True)
         if np.shape(c) != (self.batch, COND_DIM) or np.shape(x0)[0] != self.batch:
             raise UserInputError(f"plan: expected x0 ({self.batch}, 37) and c ({self.batch}, {COND_DIM}), got {np.shape(x0)}, {np.shape(c)}")
@@ -95,7 +121,7 @@ class FlowPlanner:
         x0 = x0_raw.astype(np.float32)
         shift = np.zeros_like(x0)
         shift[:, :2] = x0[:, :2]
-        states, actions = self._sample(self._params, jnp.asarray(x0 - shift), jnp.asarray(c, jnp.float32), self._noise(key))
+        states, actions = self._sample(self._params, jnp.asarray(x0 - shift), jnp.asarray(c, jnp.float32), self._noise(key, keys))
         if self._c_rollout is not None:
             actions = np.asarray(actions)
             return self._c_rollout.rollout(x0_raw, actions.astype(np.float64)), actions
@@ -111,6 +137,7 @@ class FlowPlanner:
 
 
 def load_planner(checkpoint_path, flow_steps: int = 1, fixed_noise_seed: int | None = None, batch: int = 1,
-                 c_rollout: bool | None = None) -> FlowPlanner:
-    """A compiled planner from a checkpoint directory (c_rollout: final rollout in MuJoCo C; None: use_mujoco_c's rule)."""
-    return FlowPlanner(load_checkpoint(Path(checkpoint_path)), flow_steps, fixed_noise_seed, batch, c_rollout)
+                 c_rollout: bool | None = None, warm_up: bool = True) -> FlowPlanner:
+    """A planner from a checkpoint directory, compiled (warm_up) now (c_rollout: final rollout in MuJoCo C; None:
+    use_mujoco_c's rule)."""
+    return FlowPlanner(load_checkpoint(Path(checkpoint_path)), flow_steps, fixed_noise_seed, batch, c_rollout, warm_up)

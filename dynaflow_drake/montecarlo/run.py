@@ -10,7 +10,7 @@ from tqdm import tqdm
 
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.io import resolve_checkpoint, write_bytes_atomic, write_json_atomic
 from dynaflow_drake.montecarlo import report
 from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray, run_ray
 from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, key_of, read_results, run_trials,
@@ -44,7 +44,7 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
         import_ray()
     batched = backend == "batched" or (backend == "ray" and engine == "batched")
     if batched:
-        from dynaflow_drake.montecarlo.batched import check_scenario  # JAX/MJX: only for the batched engine
+        from dynaflow_drake.composition.batched import check_scenario  # JAX/MJX: only for the batched engine
 
         check_scenario(scenario)
     spec_path = Path(spec_path) if spec_path is not None else default_spec_path(scenario_path)
@@ -58,7 +58,7 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
     methods = {}
     for m, ck in spec.methods.items():
         key = f"{spec_path}: methods.{m}"
-        methods[m] = str(sc.resolve_path(ck, key, "checkpoint"))
+        methods[m] = str(resolve_checkpoint(ck, key))
         _check_trained_method(Path(methods[m]), key, m)
     spec = dataclasses.replace(spec, methods=methods)
     trials = trials if trials is not None else spec.trials

@@ -26,7 +26,8 @@ from dynaflow_drake.composition.station import build_diagram, load_scenario_plan
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_json_atomic
 from dynaflow_drake.montecarlo.spec import Config, Point, Spec
-from dynaflow_drake.systems.disturbances import PushSpec
+from dynaflow_drake.disturbances import push as push_kind
+from dynaflow_drake.disturbances.push import Push
 
 RESULTS = "results.jsonl"
 META = "meta.json"
@@ -99,10 +100,10 @@ def trial_extra(spec: Spec, point: Point) -> tuple:
     return tuple(spec.disturbances) + (() if point.entry is None else (point.entry,))
 
 
-def trial_scenario(scenario, config: Config, push: PushSpec | None, seed: int, extra: Sequence = ()):
+def trial_scenario(scenario, config: Config, push: Push | None, seed: int, extra: Sequence = ()):
     """The scenario of one trial, validated: random_seed `seed`; disturbances: the scenario's, the push (None:
     none), then `extra`; for a planner config its checkpoint, flow_steps, actions_per_plan and latency_ticks."""
-    pushes = [*scenario.disturbances] + ([] if push is None else [sc.Push(**push._asdict())]) + list(extra)
+    pushes = [*scenario.disturbances] + ([] if push is None else [push]) + list(extra)
     s = dataclasses.replace(scenario, random_seed=seed, disturbances=pushes)
     if config.checkpoint is not None:
         planner = dataclasses.replace(s.controller.planner, checkpoint=config.checkpoint, flow_steps=config.flow_steps)
@@ -114,11 +115,11 @@ def trial_scenario(scenario, config: Config, push: PushSpec | None, seed: int, e
     return s
 
 
-def make_record(config: Config, point: Point, i: int, push: PushSpec, seed: int, survived, fall_time, base_height_min,
+def make_record(config: Config, point: Point, i: int, push: Push, seed: int, survived, fall_time, base_height_min,
                 distance, wall_s: float, backend: str | None = None) -> dict:
     """One results.jsonl record (`backend` only for the batched engine's)."""
     r = {"method": config.method, "cell": config.cell, "point": point.label, "trial": i, "config": dataclasses.asdict(config),
-         "seed": seed, "push": push._asdict()}
+         "seed": seed, "push": push_kind.record(push)}
     if point.sweep is not None:
         r.update(sweep=point.sweep, value=point.value)
     r.update(survived=bool(survived), fall_time=fall_time, base_height_min=float(base_height_min), distance=float(distance),

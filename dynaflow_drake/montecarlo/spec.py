@@ -24,7 +24,8 @@ from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.config_schema import PLAIN, AtLeast, check
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import GO1
-from dynaflow_drake.systems.disturbances import PushSpec, sample_push
+from dynaflow_drake.disturbances import push as push_kind
+from dynaflow_drake.disturbances.base import Uniform, numeric_fields, with_value
 
 METHODS = ("dynaflow", "sa")  # "sa": SA-Rollout (the planner's action channels executed by the plant)
 HOLD_POSE = "hold_pose"  # the single "method" of a !HoldPose scenario (no planner, no grid)
@@ -35,12 +36,12 @@ HOLD_POSE = "hold_pose"  # the single "method" of a !HoldPose scenario (no plann
 
 @dataclasses.dataclass
 class PushRanges:
-    """`push:`: each value of trial i's push drawn uniformly from its [min, max] range (defaults: !RandomPush's)."""
+    """`push:`: each value of trial i's push drawn uniformly from its [min, max] range."""
 
-    magnitude: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().magnitude)
-    direction_deg: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().direction_deg)
-    start_time: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().start_time)
-    duration: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().duration)
+    magnitude: List[float] = dataclasses.field(default_factory=lambda: [0.0, 50.0])
+    direction_deg: List[float] = dataclasses.field(default_factory=lambda: [0.0, 360.0])
+    start_time: List[float] = dataclasses.field(default_factory=lambda: [1.0, 2.0])
+    duration: List[float] = dataclasses.field(default_factory=lambda: [0.1, 0.1])
 
 
 @dataclasses.dataclass
@@ -125,9 +126,10 @@ class Spec:
     disturbances: tuple = ()
     sweeps: tuple = ()
 
-    def draw_push(self, i: int) -> PushSpec:
-        """Push of trial i: a function of (seed, i) only."""
-        return sample_push(np.random.default_rng([self.seed, i]), **self.push)
+    def draw_push(self, i: int) -> push_kind.Push:
+        """Push of trial i (drawn as !Push draws its !Uniform values): a function of (seed, i) only."""
+        ranges = push_kind.Push(**{k: Uniform(*r) for k, r in self.push.items()})
+        return push_kind.draw(ranges, np.random.default_rng([self.seed, i]))
 
     def trial_seed(self, i: int) -> int:
         """The scenario random_seed of trial i (planner noise keys, random entries): a function of (seed, i) only."""
@@ -145,7 +147,7 @@ class Spec:
         """Every sweep's points in order ([Point()] without sweeps)."""
         if not self.sweeps:
             return [Point()]
-        return [Point(s.name, v, sc.with_value(s.entry, s.field, v)) for s in self.sweeps for v in s.values]
+        return [Point(s.name, v, with_value(s.entry, s.field, v)) for s in self.sweeps for v in s.values]
 
     def fingerprint(self) -> dict:
         """What results.jsonl depends on (not trials: a rerun may add trials)."""
@@ -223,9 +225,9 @@ def _sweeps(v: dict, source: str, fail) -> tuple:
             fail(key, "expected a name without '='")
         entry = sc.parse_disturbance(s["disturbance"], source, f"{key}.disturbance")
         (field, values), = ((k, x) for k, x in s.items() if k != "disturbance")
-        hints = typing.get_type_hints(type(entry))
-        if field not in hints or field == "seed":
-            fail(f"{key}.{field}", f"not a field of !{type(entry).__name__} (expected one of {sorted(set(hints) - {'seed'})})")
+        hints = numeric_fields(type(entry))
+        if field not in hints:
+            fail(f"{key}.{field}", f"not a numeric field of !{type(entry).__name__} (expected one of {sorted(hints)})")
         check(values, Annotated[List[float], AtLeast(1)], f"{key}.{field}", source, scalars=PLAIN)
         if len(set(values)) != len(values) or not all(math.isfinite(x) for x in values):
             fail(f"{key}.{field}", f"expected distinct finite numbers, got {values!r}")
@@ -237,7 +239,7 @@ def _sweeps(v: dict, source: str, fail) -> tuple:
                 if not cond:
                     fail(k, f"expected {expected}, got {got!r} (with {_field} = {_x:g})")
 
-            sc.check_disturbance(sc.with_value(entry, field, x), f"{key}.disturbance", need)
+            sc.check_disturbance(with_value(entry, field, x), f"{key}.disturbance", need)
         out.append(Sweep(str(name), entry, str(field), tuple(float(x) for x in values)))
     return tuple(out)
 

@@ -52,17 +52,18 @@ class MjxPhysics:
         """mjx.Data at state x (37,) holding the joint targets of action u (12,); every other field at its default."""
         return self._data0.replace(qpos=x[: S.NQ], qvel=x[S.NQ :], ctrl=self.cfg.action_to_target(u, xp=jnp))
 
-    def step(self, x, u, trunk_force=None, model=None):
+    def step(self, x, u, trunk_wrench=None, model=None):
         """One control step: x (37,), u (12,) -> next state (37,).
 
-        trunk_force (3,), optional: a world-frame force on the trunk's centre of mass held over the step
-        (xfrc_applied, the field MujocoGo1Plant's applied_wrench input sets); None leaves the graph as Φ's.
-        model, optional: an mjx.Model of the same structure to step instead of self.model (e.g. with
-        disturbed parameters)."""
+        trunk_wrench (6,), optional: a world-frame wrench [torque; force] (Drake's order) on the trunk's centre of
+        mass held over the step (xfrc_applied, the field MujocoGo1Plant's applied_wrench input sets); None leaves
+        the graph as Φ's. model, optional: an mjx.Model of the same structure to step instead of self.model (e.g.
+        with disturbed parameters)."""
         with jax.default_matmul_precision("highest"):
             d = self.data(x, u)
-            if trunk_force is not None:
-                d = d.replace(xfrc_applied=d.xfrc_applied.at[body_id(self.mj_model, "trunk"), :3].set(trunk_force))
+            if trunk_wrench is not None:
+                w = jnp.concatenate([trunk_wrench[3:], trunk_wrench[:3]])  # MuJoCo's order: [force; torque]
+                d = d.replace(xfrc_applied=d.xfrc_applied.at[body_id(self.mj_model, "trunk")].set(w))
             d = _substeps(self.model if model is None else model, d, self.cfg.substeps)
             return jnp.concatenate([d.qpos, d.qvel])
 
@@ -107,7 +108,7 @@ def get_physics(cfg: Go1Config, precision: str = "float32") -> MjxPhysics:
 
 @functools.lru_cache(maxsize=8)
 def jitted_step(cfg: Go1Config, precision: str = "float32"):
-    """A jitted batched f (Φ's one control step), shared across callers: x (B, 37), u (B, 12)[, trunk_force (B, 3)] -> (B, 37)."""
+    """A jitted batched f (Φ's one control step), shared across callers: x (B, 37), u (B, 12)[, trunk_wrench (B, 6)] -> (B, 37)."""
     return jax.jit(jax.vmap(get_physics(cfg, precision).step))
 
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import REPO_ROOT
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_SCENE = REPO_ROOT / "models" / "go1" / "scene.xml"
 
 LEGS = ("FR", "FL", "RR", "RL")

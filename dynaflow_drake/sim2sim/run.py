@@ -1,7 +1,7 @@
 """Closed-loop sim2sim runs: the same controller, commands and seed on the MuJoCo and the Drake station.
 
-Controllers: the DynaFlow receding-horizon planner (station.build_diagram) and an Expert policy
-(systems.expert_policy.ExpertPolicy, wired here the same way). Metrics per run come from runner.summarize
+Controllers: the DynaFlow receding-horizon planner and an Expert policy (the scenario's !Expert controller), both
+in the diagram station.build_diagram makes. Metrics per run come from runner.summarize
 plus the contact pattern (foot force > 0 in low_state) and base height / pitch statistics after a transient,
 and two costs: `plant_realtime_factor` (simulated s per wall s, the controller's wall time taken out) and
 `cpu_realtime_factor` (simulated s per CPU s of the simulating thread: the plant, the Python systems and the
@@ -14,19 +14,15 @@ import dataclasses
 import time
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
 
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.expert.evaluate import GAIT_PAIRS, contact_pattern_score
 from dynaflow_drake.robot import state as S
-from dynaflow_drake.composition.station import BuiltDiagram, build_diagram, command_segments, initial_state, make_station
+from dynaflow_drake.composition.station import build_diagram
 from dynaflow_drake.composition import runner
-from dynaflow_drake.systems.command_source import COMMAND_SIZE, CommandSchedule
-from dynaflow_drake.systems.expert_policy import ExpertPolicy
-from dynaflow_drake.systems.logger import TickLogger
-from dynaflow_drake.robot.low_level import LOW_STATE, LOW_STATE_SIZE
+from dynaflow_drake.robot.low_level import LOW_STATE
 
 PLANTS = ("mujoco", "drake")
 TRANSIENT_S = 1.0  # s: statistics of height, pitch and contacts skip this start (the command ramp)
@@ -43,37 +39,15 @@ def plant_scenarios(base: sc.Scenario, drake_robot: sc.DrakeGo1) -> dict[str, sc
             "drake": dataclasses.replace(base, robot=dataclasses.replace(drake_robot, **common), **quiet)}
 
 
-def build_expert_diagram(scenario: sc.Scenario, expert) -> tuple[BuiltDiagram, ExpertPolicy]:
-    """Station + command schedule + ExpertPolicy + logger, wired like station.build_diagram wires a planner."""
-    t0 = time.perf_counter()
-    cfg = sc.robot_config(scenario)
-    x0 = initial_state(scenario.robot, cfg)
-    b = DiagramBuilder()
-    station = b.AddNamedSystem("station", make_station(scenario.robot, cfg, scenario.random_seed, x0))
-    commands = b.AddNamedSystem("commands", CommandSchedule(command_segments(scenario)))
-    policy = b.AddNamedSystem("expert", ExpertPolicy(expert, cfg, scenario.random_seed))
-    b.Connect(station.GetOutputPort("state_estimated"), policy.GetInputPort("state_estimated"))
-    b.Connect(commands.get_output_port(), policy.GetInputPort("command"))
-    b.Connect(policy.GetOutputPort("action"), station.GetInputPort("action"))
-    sources = {"state_estimated": (station.GetOutputPort("state_estimated"), S.STATE_DIM),
-               "true_state": (station.GetOutputPort("true_state"), S.STATE_DIM),
-               "low_state": (station.GetOutputPort("low_state"), LOW_STATE_SIZE),
-               "action": (policy.GetOutputPort("action"), S.ACTION_DIM),
-               "command": (commands.get_output_port(), COMMAND_SIZE)}
-    logger = b.AddNamedSystem("logger", TickLogger({k: n for k, (_, n) in sources.items()}, cfg.control_dt))
-    for name, (port, _) in sources.items():
-        b.Connect(port, logger.GetInputPort(name))
-    diagram = b.Build()
-    diagram.set_name("dynaflow_expert")
-    return BuiltDiagram(scenario=scenario, cfg=cfg, diagram=diagram, station=station, logger=logger, x0=x0,
-                        build_s=time.perf_counter() - t0), policy
-
-
 def run_once(scenario: sc.Scenario, controller: str, planner=None, expert=None) -> dict:
-    """One closed-loop run; the metrics dict (summary fields, contact and posture statistics) and its time series."""
+    """One closed-loop run of the scenario's diagram (station.build_diagram) with the DynaFlow `planner`, or, for
+    controller "expert", with the scenario's controller replaced by an !Expert running `expert` (a loaded policy);
+    the metrics dict (summary fields, contact and posture statistics) and its
+    time series."""
     if controller == "expert":
-        built, policy = build_expert_diagram(scenario, expert)
-        controller_ms = policy.latencies_ms
+        scenario = dataclasses.replace(scenario, controller=sc.Expert(policy=expert.source))
+        built = build_diagram(scenario, progress=False, expert=expert)
+        controller_ms = built.expert_system.latencies_ms
     else:
         built = build_diagram(scenario, planner=planner, progress=False)
         controller_ms = built.planner_system.latencies_ms

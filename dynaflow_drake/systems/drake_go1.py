@@ -57,7 +57,7 @@ def check_settings(robot, cfg: Go1Config, key: str = "robot") -> None:
 class DrakeGo1Plant(Diagram):
     """Go1 in Drake. Inputs: `action` (12), `applied_wrench` (6, world, Drake order [torque; force] at the trunk
     CoM), both optional. Outputs: `state` (37), `low_state` (50). `robot` is a !DrakeGo1 scenario entry; `model`:
-    an MjModel to build from instead of load_model(cfg) (e.g. from systems.disturbances.apply_plant_params)."""
+    an MjModel to build from instead of load_model(cfg) (e.g. edited by disturbances.registry.edit_model)."""
 
     def __init__(self, robot, cfg: Go1Config, initial_state: np.ndarray, meshcat=None, publish_period: float | None = None,
                  model=None):

@@ -24,7 +24,7 @@ from dynaflow_drake.systems.command_source import COMMAND_SIZE
 class ExpertPolicy(LeafSystem):
     """Inputs `state_estimated` (37), `command` (4: gait id, v_x, v_y, omega_z). Output `action` (12), no feedthrough."""
 
-    def __init__(self, expert, cfg: Go1Config, seed: int = 0):
+    def __init__(self, expert, cfg: Go1Config, seed: int = 0, compile: bool = True):
         super().__init__()
         carry = expert.init_carry(jax.random.PRNGKey(seed), 1)
         self._keys = sorted(carry)
@@ -38,7 +38,8 @@ class ExpertPolicy(LeafSystem):
         self._act = jax.jit(act)
         self.latencies_ms: list[float] = []
         flat0 = np.concatenate([np.ravel(np.asarray(carry[k], dtype=float)) for k in self._keys])
-        self._act(flat0, np.zeros(S.STATE_DIM), np.zeros(3), np.int32(0))  # compile now
+        if compile:
+            self._act(flat0, np.zeros(S.STATE_DIM), np.zeros(3), np.int32(0))  # compile now, not on the first tick
         self._carry = self.DeclareDiscreteState(flat0)
         self._action = self.DeclareDiscreteState(S.ACTION_DIM)
         self._state_in = self.DeclareVectorInputPort("state_estimated", S.STATE_DIM)

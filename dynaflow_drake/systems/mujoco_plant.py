@@ -39,7 +39,7 @@ def _rotate_to_body(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
 class MujocoGo1Plant(LeafSystem):
     """Go1 in MuJoCo. Inputs: `action` (12) or `low_cmd` (60), `applied_wrench` (6, world, Drake order
     [torque; force] at the trunk CoM), all optional. Outputs: `state` (37), `low_state` (50).
-    `model`: a model to simulate instead of load_model(cfg) (e.g. from systems.disturbances.apply_plant_params); its
+    `model`: a model to simulate instead of load_model(cfg) (e.g. edited by disturbances.registry.edit_model); its
     actuator gain relative to cfg.kp scales each motor's torque (the motor strength)."""
 
     def __init__(self, cfg: Go1Config = GO1, initial_state: np.ndarray | None = None, model: mujoco.MjModel | None = None):

@@ -13,7 +13,7 @@ from tqdm import tqdm
 from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
-from dynaflow_drake.systems.planner_system import plan_key
+from dynaflow_drake.control.receding_horizon import plan_key
 
 
 @dataclasses.dataclass

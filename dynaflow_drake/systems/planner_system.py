@@ -23,7 +23,8 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from dynaflow_drake.control.receding_horizon import RecedingHorizon
+from dynaflow_drake.control import receding_horizon as rh
+from dynaflow_drake.control.receding_horizon import plan_key
 from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot import state as S
@@ -38,11 +39,6 @@ _META = ("tick", "plans", "rejected_nonfinite", "rejected_late")
 _M = {name: i for i, name in enumerate(_META)}
 
 
-def plan_key(seed: int, plan_index: int) -> int:
-    """The deterministic PRNG key (an int) for the plan_index-th plan of a run with this seed."""
-    return int(np.random.SeedSequence([seed, plan_index]).generate_state(1)[0])
-
-
 class DynaFlowPlanner(LeafSystem):
     """Inputs `state_estimated` (37), `command` (4: gait id, v_x, v_y, omega_z). Outputs `action` (12),
     `status` (4: plans requested, rejected non-finite, rejected late, ticks on the hold action).
@@ -55,8 +51,8 @@ class DynaFlowPlanner(LeafSystem):
         self.planner = planner
         self.cfg = cfg
         self.horizon = int(planner.horizon)
-        # A workspace: every update loads it from the context's discrete state and writes it back.
-        self._core = RecedingHorizon(1, self.horizon, actions_per_plan, latency_ticks, ensemble_plans=ensemble_plans)
+        rh.check_timing(self.horizon, actions_per_plan, latency_ticks, ensemble_plans)
+        self._plans0 = rh.initial(1, self.horizon, ensemble_plans)  # the core's state; its layout for from_vector
         self.actions_per_plan = actions_per_plan
         self.latency_ticks = latency_ticks
         self.max_latency_ms = max_latency_ms
@@ -66,7 +62,7 @@ class DynaFlowPlanner(LeafSystem):
         self.warm_up_ms: float | None = None
         if warm_up_state is not None:
             self._warm_up(warm_up_state, warm_up_command)
-        self._plans = self.DeclareDiscreteState(self._core.state_vector())  # no plan yet
+        self._plans = self.DeclareDiscreteState(rh.to_vector(self._plans0))  # no plan yet
         self._meta = self.DeclareDiscreteState(len(_META))
         self._action = self.DeclareDiscreteState(S.ACTION_DIM)
         self._state_in = self.DeclareVectorInputPort("state_estimated", S.STATE_DIM)
@@ -97,18 +93,17 @@ class DynaFlowPlanner(LeafSystem):
         return conditioning(np.asarray(x, dtype=float), int(round(command[0])), np.asarray(command[1:], dtype=float))
 
     def _update(self, context, state) -> None:
-        core = self._core
-        core.set_state_vector(context.get_discrete_state(self._plans).get_value())
+        plans = rh.from_vector(context.get_discrete_state(self._plans).get_value(), self._plans0)
         meta = context.get_discrete_state(self._meta).get_value().copy()
         k = int(meta[_M["tick"]])
-        if core.wants_plan(k):
+        if rh.wants_plan(k, self.actions_per_plan):
             actions, usable = self._request_plan(context, meta)
-            core.submit(k, actions[None], [usable])
-        action = core.action(k)[0]
+            plans = rh.submit(plans, k, actions[None], [usable], self.latency_ticks)
+        plans, action = rh.action(plans, k)
         meta[_M["tick"]] = k + 1
-        state.get_mutable_discrete_state(self._plans).SetFromVector(core.state_vector())
+        state.get_mutable_discrete_state(self._plans).SetFromVector(rh.to_vector(plans))
         state.get_mutable_discrete_state(self._meta).SetFromVector(meta)
-        state.get_mutable_discrete_state(self._action).SetFromVector(action)
+        state.get_mutable_discrete_state(self._action).SetFromVector(action[0])
 
     def _request_plan(self, context, meta: np.ndarray) -> tuple[np.ndarray, bool]:
         """Call the planner on this tick's inputs: (actions, usable); an unusable plan is counted and logged."""
@@ -143,5 +138,5 @@ class DynaFlowPlanner(LeafSystem):
 
     def _calc_status(self, context, output: BasicVector) -> None:
         meta = context.get_discrete_state(self._meta).get_value()
-        self._core.set_state_vector(context.get_discrete_state(self._plans).get_value())
-        output.SetFromVector([meta[_M[name]] for name in _META[1:]] + [self._core.hold_ticks[0]])
+        plans = rh.from_vector(context.get_discrete_state(self._plans).get_value(), self._plans0)
+        output.SetFromVector([meta[_M[name]] for name in _META[1:]] + [plans.hold_ticks[0]])

@@ -9,13 +9,14 @@ push: {magnitude: [0.0, 0.0]}   # no base push: each sweep alone
 grid: {actions_per_plan: [5], flow_steps: [1]}
 sweeps:
   push:                         # N, for 0.2 s at a random time in [1, 2] s, random horizontal direction
-    disturbance: !RandomPush {direction_deg: [0.0, 360.0], start_time: [1.0, 2.0], duration: [0.2, 0.2]}
+    disturbance: !Push {direction_deg: !Uniform {min: 0.0, max: 360.0}, start_time: !Uniform {min: 1.0, max: 2.0},
+                        duration: 0.2}
     magnitude: [0, 50, 100, 150, 200]
   sensor_noise:                 # x a typical Go1 estimate error: encoders, IMU gyro and tilt, base velocity
-    disturbance: !RandomSensorNoise {joint_position_std: [0.01, 0.01], joint_velocity_std: [0.2, 0.2],
-                                     gyro_std: [0.05, 0.05], orientation_std: [0.01, 0.01], base_velocity_std: [0.05, 0.05],
-                                     joint_position_bias: 0.01, gyro_bias: 0.02, orientation_bias: 0.02,
-                                     base_velocity_bias: 0.05}
+    disturbance: !SensorNoise {joint_position_std: 0.01, joint_velocity_std: 0.2, gyro_std: 0.05, orientation_std: 0.01,
+                               base_velocity_std: 0.05, joint_position_bias: !Uniform {min: -0.01, max: 0.01},
+                               gyro_bias: !Uniform {min: -0.02, max: 0.02}, orientation_bias: !Uniform {min: -0.02, max: 0.02},
+                               base_velocity_bias: !Uniform {min: -0.05, max: 0.05}}
     scale: [0, 1, 2, 4]
   latency:                      # control ticks (20 ms) from planner to motors, 5 % of commands dropped
     disturbance: !Latency {drop_probability: 0.05}
@@ -24,7 +25,7 @@ sweeps:
     disturbance: !MotorStrength {}
     strength: [1.0, 0.8, 0.6, 0.4]
   payload:                      # kg on the trunk, its centre of mass moved up to 5 cm / 3 cm (x / y)
-    disturbance: !RandomPayload {com_offset: [0.05, 0.03, 0.0]}
+    disturbance: !Payload {com_offset: [!Uniform {min: -0.05, max: 0.05}, !Uniform {min: -0.03, max: 0.03}, 0.0]}
     mass: [0, 2, 4, 6]
 methods:                        # the shipped checkpoints for now; retrained ones replace them in place
   dynaflow: models/checkpoints/dynaflow_go1

@@ -1,0 +1,1 @@
+"""Disturbance kinds, one module each (config, check, draw, effect, attach point), listed in registry.KINDS."""
