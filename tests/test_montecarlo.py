@@ -158,9 +158,9 @@ def test_repo_robustness_study_spec_loads():
     from dynaflow_drake.montecarlo.spec import load_spec
 
     spec = load_spec(REPO_ROOT / "scenarios" / "montecarlo" / "robustness.yaml")
-    assert [s.name for s in spec.sweeps] == ["push", "sensor_noise", "latency", "motor_strength", "payload"]
+    assert [s.name for s in spec.sweeps] == ["push", "sensor_noise", "latency", "motor_strength", "payload", "joint_friction"]
     assert set(spec.methods) == {"dynaflow", "sa"} and spec.push["magnitude"] == [0.0, 0.0]
-    assert len(spec.points()) == 21 and spec.points()[0].label == "push=0"
+    assert len(spec.points()) == 25 and spec.points()[0].label == "push=0"
 
 
 def test_push_depends_only_on_seed_and_index():

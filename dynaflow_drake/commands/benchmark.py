@@ -23,7 +23,7 @@ def register(subparsers, bench) -> None:
                    help="an expert policy (expert_policy.npz or its folder) run as an !Expert controller (repeat; no "
                         "corridor cells: they are open loop)")
     c.add_argument("--disturbance", action="append", default=[], metavar="YAML",
-                   help="a disturbance entry added to every trial, e.g. '!Payload {mass: 2.0}'")
+                   help="a disturbance entry added to every trial, e.g. '!JointFriction {frictionloss: [0.3, 0.3, 1.0]}'")
     c.add_argument("--backend", choices=("batched", "drake"), default="batched",
                    help="batched: a cell's seeds as one JAX/MJX batch (default); drake: a Drake diagram per trial")
     c.add_argument("--grid", choices=tuple(GRIDS), default="full", help="which grid (default full; quick runs in a few "

@@ -27,6 +27,9 @@ sweeps:
   payload:                      # kg on the trunk, its centre of mass moved up to 5 cm / 3 cm (x / y)
     disturbance: !Payload {com_offset: [!Uniform {min: -0.05, max: 0.05}, !Uniform {min: -0.03, max: 0.03}, 0.0]}
     mass: [0, 2, 4, 6]
+  joint_friction:               # x MuJoCo Playground's Go1 joint friction loss (0.3 N·m abduction and hip, 1.0 N·m knee),
+    disturbance: !JointFriction {frictionloss: [0.3, 0.3, 1.0], armature: [0.005]}   # its rotor armature throughout
+    scale: [0, 1, 2, 4]
 methods:                        # the shipped checkpoints for now; retrained ones replace them in place
   dynaflow: models/checkpoints/dynaflow_go1
   sa: models/checkpoints/sa_go1
