@@ -6,7 +6,10 @@ import json
 from pathlib import Path
 
 from dynaflow_drake.benchmark.grid import GRIDS, controller, describe
+from dynaflow_drake.data.generation_spec import resolve_expert
+from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.eval.commands import parse_checkpoints
+from dynaflow_drake.robot.config import GO1
 
 def register(subparsers, bench) -> None:
     grids = "; ".join(describe(g) for g in GRIDS.values())
@@ -30,6 +33,23 @@ def register(subparsers, bench) -> None:
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     c.set_defaults(func=_closed_loop)
+    d = sub.add_parser("recovery-data", help="states a checkpoint's controller visits in the grid, continued by the expert",
+                       description="Run the grid's tracking, switch and push cells in closed loop with --checkpoint, draw "
+                                   "--per-trial states from each trial (before any fall), continue each with the expert "
+                                   "(its gait-clock phase recovered from the state) and write OUT/recovery.npz (a dataset "
+                                   "for `dynaflow train --mix`) and OUT/closed_loop_states.npz (for `dynaflow data info "
+                                   "--coverage`).")
+    d.add_argument("--checkpoint", type=Path, required=True, help="a dynaflow or sa checkpoint folder")
+    d.add_argument("--out", type=Path, required=True, help="output folder")
+    d.add_argument("--grid", choices=tuple(GRIDS), default="full")
+    d.add_argument("--actions-per-plan", type=int, default=None, metavar="N", help="as for closed-loop (default 5)")
+    d.add_argument("--ensemble-plans", type=int, default=None, metavar="M", help="as for closed-loop (default 1)")
+    d.add_argument("--per-trial", type=int, default=8, help="start states drawn per trial (default 8)")
+    d.add_argument("--seconds", type=float, default=2.0, help="recorded seconds of each continuation (default 2)")
+    d.add_argument("--expert", default="ppo", help="'ppo' (the shipped policy) or a policy path")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    d.set_defaults(func=_recovery_data)
     r = sub.add_parser("command-response", help="how far single plans' speed follows the commanded v_x, from dataset states")
     r.add_argument("--checkpoint", type=Path, required=True)
     r.add_argument("--dataset", type=Path, required=True, help="states to plan from (trot and bound)")
@@ -46,6 +66,21 @@ def _closed_loop(args) -> int:
     results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress, control)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"{len(results['trials'])} trials in {results['wall_s']:.1f} s; wrote {args.out}/results.json, table.md, speed.png")
+    return 0
+
+
+def _recovery_data(args) -> int:
+    from dynaflow_drake.benchmark.recovery import recovery_data  # pydrake, JAX: only for this command
+    from dynaflow_drake.expert import get_expert  # JAX: only for this command
+
+    if args.per_trial < 1 or not args.seconds > 0:
+        raise UserInputError(f"--per-trial >= 1 and --seconds > 0 expected, got {args.per_trial}, {args.seconds}")
+    control = controller(args.actions_per_plan, args.ensemble_plans)
+    expert = get_expert(resolve_expert(args.expert), GO1)
+    counts = recovery_data(args.checkpoint, expert, args.out, GRIDS[args.grid], control, args.per_trial, args.seconds,
+                           args.seed, args.progress)
+    print(json.dumps(counts))
+    print(f"wrote {args.out}/recovery.npz and {args.out}/closed_loop_states.npz")
     return 0
 
 

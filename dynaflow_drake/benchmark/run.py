@@ -79,7 +79,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
             outcomes = _run_batched(trials, progress) if batched else [_run_drake(t, planners) for t in trials]
             for trial, (X, extra) in zip(trials, outcomes):
                 records.append({"checkpoint": ck.name, "cell": cell.name, "seed": trial.random_seed, **extra,
-                                **trial_metrics(X, _tick_commands(trial, len(X), cfg.control_dt), cfg, trial.failure,
+                                **trial_metrics(X, tick_commands(trial, len(X), cfg.control_dt), cfg, trial.failure,
                                                 grid.settle_s)})
             bar.update(1)
     bar.close()
@@ -106,7 +106,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     return results
 
 
-def _tick_commands(trial: sc.Scenario, n: int, dt: float) -> np.ndarray:
+def tick_commands(trial: sc.Scenario, n: int, dt: float) -> np.ndarray:
     """(n, 4) the command [gait, v_x, v_y, omega_z] at control ticks 0 .. n-1."""
     segments = command_segments(trial)
     return np.array([command_at(segments, k * dt) for k in range(n)])

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from dynaflow_drake.data.coverage import coverage_report, format_coverage, read_states
 from dynaflow_drake.data.dataset import load_dataset
 from dynaflow_drake.data.generation_spec import PRESETS, GenerationSpec, make_spec, resolve_expert
 from dynaflow_drake.expert import get_expert
@@ -51,6 +52,9 @@ def register(subparsers, bench) -> None:
     info.add_argument("--json", action="store_true", help="print one JSON object")
     info.add_argument("--replay", type=int, default=16, help="trajectories to replay through Φ (0: none, -1: all)")
     info.add_argument("--horizon", type=int, default=GO1.horizon, help=f"open-loop replay window (default {GO1.horizon})")
+    info.add_argument("--coverage", type=Path, metavar="STATES.npz",
+                      help="also report how near the data's states come to these (an npz with `states` (M, 37), e.g. the "
+                           "closed_loop_states.npz of `dynaflow benchmark recovery-data`)")
     info.add_argument("--no-check-model", action="store_true", help="load data made for another model or conventions")
     info.set_defaults(func=_info)
 
@@ -95,8 +99,14 @@ def _info(args) -> int:
     from dynaflow_drake.data.info import dataset_info, format_info  # JAX: only for this command
 
     ds = load_dataset(args.path, GO1, check_model=not args.no_check_model)
+    queries = None if args.coverage is None else read_states(args.coverage)
     info = dataset_info(ds, GO1, replay=args.replay, horizon=args.horizon, progress=not args.json)
-    print(json.dumps(info) if args.json else format_info(info, str(args.path)))
+    if queries is not None:
+        info["closed_loop_coverage"] = {"source": str(args.coverage), **coverage_report(ds.states, queries)}
+    text = format_info(info, str(args.path))
+    if queries is not None:
+        text += "\n" + format_coverage(info["closed_loop_coverage"], str(args.coverage))
+    print(json.dumps(info) if args.json else text)
     return 0
 
 

@@ -48,8 +48,18 @@ def windows_at(arrays: dict, n, t, horizon: int) -> dict:
     return batch
 
 
-def sample_windows(arrays: dict, key, batch: int, horizon: int) -> dict:
-    """`batch` uniformly random windows (jit-able; `arrays` is a jit argument, not a constant)."""
+def sample_windows(arrays: dict, key, batch: int, horizon: int, mix_windows: int = 0) -> dict:
+    """`batch` uniformly random windows (jit-able; `arrays` is a jit argument, not a constant); with mix_windows > 0,
+    that many of them from the trajectories in arrays["mix"] (a second set of arrays, e.g. recovery data)."""
+    if mix_windows:
+        km, kd = jax.random.split(key)
+        main = {k: v for k, v in arrays.items() if k != "mix"}
+        parts = (_uniform_windows(main, kd, batch - mix_windows, horizon), _uniform_windows(arrays["mix"], km, mix_windows, horizon))
+        return jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, b]), *parts)
+    return _uniform_windows(arrays, key, batch, horizon)
+
+
+def _uniform_windows(arrays: dict, key, batch: int, horizon: int) -> dict:
     N, T = arrays["states"].shape[:2]
     kn, kt = jax.random.split(key)
     n = jax.random.randint(kn, (batch,), 0, N)

@@ -16,6 +16,8 @@ def register(subparsers, bench) -> None:
     train.add_argument("--steps", type=int, help="overrides the config's number of steps")
     train.add_argument("--batch-size", type=int, help="overrides the config's global batch size")
     train.add_argument("--out", type=Path, required=True)
+    train.add_argument("--mix", type=Path, metavar="DATASET",
+                       help="a second dataset (e.g. recovery data) that supplies the config's mix_fraction of every batch")
     train.add_argument("--resume", action="store_true", help="continue the checkpoint in --out")
     train.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this much wall time")
     train.add_argument("--init-from", type=Path, metavar="CHECKPOINT",
@@ -60,7 +62,8 @@ def _train(args) -> int:
     config = dataclasses.replace(config, **overrides)
     try:
         max_seconds = None if args.max_minutes is None else 60 * args.max_minutes
-        last = train(args.dataset, config, args.out, resume=args.resume, max_seconds=max_seconds, init_from=args.init_from)
+        last = train(args.dataset, config, args.out, resume=args.resume, max_seconds=max_seconds, init_from=args.init_from,
+                     mix=args.mix)
     except NonFiniteError as e:
         print(f"dynaflow train: stopped: {e}")
         return 1

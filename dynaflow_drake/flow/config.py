@@ -47,6 +47,7 @@ class TrainConfig:
     initial_state_noise: typing.Dict[str, float] = dataclasses.field(default_factory=dict)
     gait_dropout: float = 0.0  # fraction of training windows whose gait one-hot is zeroed
     conditioning: str = "full"  # what the network reads of c: "full" or "proprioceptive" (no base linear velocity)
+    mix_fraction: float = 0.0  # share of every batch drawn from the --mix dataset (e.g. recovery data)
     log_every: int = 50
     checkpoint_every: int = 1000
 
@@ -69,6 +70,8 @@ class TrainConfig:
         bad = {k: v for k, v in self.initial_state_noise.items() if not (math.isfinite(v) and v >= 0)}
         if bad:
             raise UserInputError(f"initial_state_noise: expected finite half-widths >= 0, got {bad}")
+        if not 0.0 <= self.mix_fraction < 1.0:
+            raise UserInputError(f"mix_fraction: expected a fraction in [0, 1), got {self.mix_fraction}")
         if not 0.0 <= self.gait_dropout < 1.0:
             raise UserInputError(f"gait_dropout: expected a fraction in [0, 1), got {self.gait_dropout}")
         network_columns(self.conditioning)
@@ -134,6 +137,11 @@ class TrainConfig:
         if base is None:
             raise UserInputError(f"{path}: preset: expected one of {sorted(presets)}")
         return cls.from_dict({**base, **d}, source=str(path))
+
+    @property
+    def mix_windows(self) -> int:
+        """Windows per batch drawn from the mix dataset."""
+        return int(round(self.mix_fraction * self.batch_size))
 
     def weights(self):
         """The loss mask W (H, flow_dim): state-group weights x time weights (actions weighted 1 for sa)."""

@@ -78,6 +78,7 @@ class Trainer:
     mesh: Mesh
     init_from: dict | None = None  # the checkpoint a warm-started run began from (recorded in the manifest)
     throughput: dict | None = None  # this run's compile time and steady step time, windows/s, peak memory
+    mix_hash: str | None = None  # the --mix dataset's hash (recorded in the manifest)
 
     @classmethod
     def create(cls, config: TrainConfig, arrays: dict, robot: Go1Config = GO1, normalizers=None, devices=None) -> "Trainer":
@@ -139,7 +140,7 @@ class Trainer:
 
         def update(state, arrays, key):
             kb, kl = jax.random.split(key)
-            batch = batches.sample_windows(arrays, kb, config.batch_size, config.horizon)
+            batch = batches.sample_windows(arrays, kb, config.batch_size, config.horizon, config.mix_windows)
             batch = augment(batch, jax.random.fold_in(kb, 1), scale, config.gait_dropout)
             batch = jax.lax.with_sharding_constraint(batch, data)
             loss, grads = jax.value_and_grad(lambda p: loss_fn(model, weights, p, batch, kl))(state["params"])
@@ -166,6 +167,7 @@ class Trainer:
             "state_normalizer": self.model.state_norm.to_dict(),
             "cond_normalizer": self.model.cond_norm.to_dict(),
             "dataset_hash": dataset_hash,
+            **({"mix_dataset_hash": self.mix_hash} if self.mix_hash else {}),
             "step": self.step,
             "param_count": count_params(self.state["params"]),
             **({"init_from": self.init_from} if self.init_from else {}),
@@ -199,11 +201,12 @@ def _load_training_data(dataset_path: Path, config: TrainConfig):
 
 
 def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = False, progress: bool = True,
-          max_seconds: float | None = None, init_from: Path | None = None) -> dict:
+          max_seconds: float | None = None, init_from: Path | None = None, mix: Path | None = None) -> dict:
     """Run (or resume) a training run into `out`; returns the final metrics.
 
     `init_from`: start a new run from that checkpoint's EMA weights, normalizers and step count (a fresh
-    optimizer), e.g. to continue a shipped weights-only checkpoint.
+    optimizer), e.g. to continue a shipped weights-only checkpoint. `mix`: a second dataset (all of its
+    trajectories) that supplies config.mix_fraction of every batch; the normalizers come from `dataset_path`.
     """
     out = Path(out)
     if (out / MANIFEST).exists() and not resume:
@@ -213,16 +216,29 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
     source = load_checkpoint(init_from) if init_from is not None else None
     ds, train_idx, _, data_hash = _load_training_data(dataset_path, config)
     arrays = batches.device_arrays(ds, train_idx, config.horizon)
+    mix_hash = None
+    if (mix is None) != (config.mix_windows == 0):
+        raise UserInputError(f"--mix and mix_fraction go together: got --mix {mix} with mix_fraction {config.mix_fraction} "
+                             f"({config.mix_windows} windows a batch)")
+    if mix is not None:
+        mix_ds, mix_idx, _, mix_hash = _load_training_data(mix, dataclasses.replace(config, held_out_fraction=0.0))
+        arrays["mix"] = batches.device_arrays(mix_ds, mix_idx, config.horizon)
+        if ("actions" in arrays) != ("actions" in arrays["mix"]):  # only sa reads them, and then both have them
+            arrays.pop("actions", None)
+            arrays["mix"].pop("actions", None)
     resuming = resume and (out / MANIFEST).exists()
     meta = read_manifest(out) if resuming else source.meta if source is not None else None
     if resuming:
         recorded = TrainConfig.from_dict(meta["train_config"], source=str(out)).to_dict()  # keys added since: defaults
         if _without_steps(json.loads(json.dumps(recorded))) != _without_steps(json.loads(json.dumps(config.to_dict()))):
             raise UserInputError(f"{out}: --resume with a different config than the checkpoint's (only `steps` may change)")
-        if meta["dataset_hash"] != data_hash:
-            raise UserInputError(f"{out}: --resume with a different dataset (hash {data_hash[:12]} vs {meta['dataset_hash'][:12]})")
+        if meta["dataset_hash"] != data_hash or meta.get("mix_dataset_hash") != mix_hash:
+            raise UserInputError(f"{out}: --resume with a different dataset or --mix than the checkpoint's (hashes "
+                                 f"{data_hash[:12]}, {(mix_hash or '-')[:12]} vs {meta['dataset_hash'][:12]}, "
+                                 f"{(meta.get('mix_dataset_hash') or '-')[:12]})")
     normalizers = None if meta is None else (Standardizer.from_dict(meta["state_normalizer"]), Standardizer.from_dict(meta["cond_normalizer"]))
     trainer = Trainer.create(config, arrays, normalizers=normalizers)
+    trainer.mix_hash = mix_hash
     if source is not None:
         trainer.warm_start(source)
         carry_metrics(source.path, out, trainer.step)

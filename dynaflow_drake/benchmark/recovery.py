@@ -1,0 +1,83 @@
+"""Recovery data from the closed-loop benchmark: states a checkpoint's controller visits in the grid's receding-
+horizon cells (tracking, switch, push), each continued by the expert (data.recovery) and saved as a dataset.
+
+`dynaflow benchmark recovery-data` writes DIR/recovery.npz (a dataset: the continuations that stayed up) and
+DIR/closed_loop_states.npz (every start state drawn, for `dynaflow data info --coverage`)."""
+
+from __future__ import annotations
+
+import datetime
+import io
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from dynaflow_drake.benchmark import grid as G
+from dynaflow_drake.benchmark.run import load_checkpoints, tick_commands
+from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.data.dataset import Dataset, make_meta, save_dataset
+from dynaflow_drake.data.recovery import continue_with_expert
+from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import write_bytes_atomic
+from dynaflow_drake.montecarlo.batched import rollout_trials
+from dynaflow_drake.robot import state as S
+from dynaflow_drake.robot.failure import failure_limits
+
+
+def visited_states(checkpoint: Path, grid: G.Grid, control: dict, per_trial: int, steps: int, seed: int,
+                   min_time: float = 0.5, progress: bool = True) -> dict:
+    """Start states drawn from the closed-loop runs of the grid's receding-horizon cells: `per_trial` ticks per
+    trial, uniform over [min_time, the last tick before a failure]; with each, the action applied just before it
+    and the command and gait of the `steps` ticks from it (the last one held past the run's end)."""
+    ck = load_checkpoints({"planner": checkpoint})[0]
+    rng = np.random.default_rng(seed)
+    out = {k: [] for k in ("x0", "last_action", "commands", "gait", "cell")}
+    cells = [c for c in G.cells(grid) if c.kind != "corridor"]
+    for cell in tqdm(cells, desc="closed-loop cells", unit="cell", disable=not progress):
+        trials = G.trial_scenarios(cell, grid, ck.path, ck.method, control)
+        r = rollout_trials(trials, cell.name)
+        dt = sc.robot_config(trials[0]).control_dt
+        for b, trial in enumerate(trials):
+            X, U = r.states[b], r.actions[b]
+            failed = S.failed(X, *_limits(trial))
+            last_ok = (int(np.argmax(failed)) if failed.any() else len(X)) - 1
+            first = int(round(min_time / dt))
+            if last_ok < first:
+                continue
+            ticks = rng.integers(first, last_ok + 1, per_trial)
+            schedule = tick_commands(trial, len(X) + steps, dt)
+            for k in ticks:
+                out["x0"].append(X[k])
+                out["last_action"].append(U[k - 1])
+                out["commands"].append(schedule[k:k + steps, 1:])
+                out["gait"].append(schedule[k:k + steps, 0])
+                out["cell"].append(cell.name)
+    if not out["x0"]:
+        raise UserInputError(f"{checkpoint}: no closed-loop state after {min_time} s to start from (every trial fell earlier)")
+    return {k: np.asarray(v) if k == "cell" else np.stack(v).astype(np.float32 if k != "gait" else np.int32)
+            for k, v in out.items()}
+
+
+def _limits(trial: sc.Scenario) -> tuple[float, float]:
+    return failure_limits(sc.robot_config(trial), trial.failure)
+
+
+def recovery_data(checkpoint: Path, expert, out: Path, grid: G.Grid, control: dict, per_trial: int = 8,
+                  seconds: float = 2.0, seed: int = 0, progress: bool = True) -> dict:
+    """Write out/recovery.npz and out/closed_loop_states.npz; return counts."""
+    cfg = sc.robot_config(sc.Scenario())
+    steps = int(round(seconds / cfg.control_dt))
+    starts = visited_states(checkpoint, grid, control, per_trial, steps, seed, progress=progress)
+    arrays = continue_with_expert(expert, cfg, starts["x0"], starts["last_action"], starts["commands"], starts["gait"])
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    meta = make_meta(cfg, seed=seed, source="dynaflow benchmark recovery-data", expert=getattr(expert, "name", "expert"),
+                     precision="float32", created_at=now, checkpoint=str(checkpoint), grid=grid.name, controller=control,
+                     per_trial=per_trial, recovered_phases=[float(p) for p in arrays["phase"]])
+    out = Path(out)
+    save_dataset(out / "recovery.npz", Dataset(arrays["states"], arrays["commands"], arrays["gait"], arrays["actions"], meta))
+    buf = io.BytesIO()
+    np.savez(buf, states=starts["x0"], cell=starts["cell"])
+    write_bytes_atomic(out / "closed_loop_states.npz", buf.getvalue())
+    return {"start_states": len(starts["x0"]), "kept": int(arrays["kept"].sum()),
+            "dropped_falls": int((~arrays["kept"]).sum()), "steps": steps}
