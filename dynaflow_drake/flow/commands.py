@@ -22,6 +22,9 @@ def register(subparsers, bench) -> None:
     train.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this much wall time")
     train.add_argument("--init-from", type=Path, metavar="CHECKPOINT",
                        help="start from a checkpoint's EMA weights, normalizers and step (fresh optimizer), e.g. a shipped one")
+    train.add_argument("--cpu-devices", type=int, metavar="N",
+                       help="on a CPU host, split it into N JAX devices that train in parallel (e.g. the core count; "
+                            "about 2x the windows/s on 2 cores, docs/training.md)")
     train.add_argument("--distributed", action="store_true", help="multi-host: call jax.distributed.initialize() first (env-configured)")
     train.set_defaults(func=_train)
 
@@ -39,6 +42,7 @@ def register(subparsers, bench) -> None:
     bt.add_argument("--method", choices=("dynaflow", "vanilla", "sa"), default="dynaflow")
     bt.add_argument("--batch-size", type=int, help="overrides the config's batch size")
     bt.add_argument("--steps", type=int, default=20)
+    bt.add_argument("--cpu-devices", type=int, metavar="N", help="as for train")
     bt.add_argument("--lock", metavar="FILE", help="time the steps while holding this file lock (parallel benches time one at a time)")
     bt.set_defaults(func=_bench_train)
 
@@ -50,6 +54,10 @@ def register(subparsers, bench) -> None:
 
 
 def _train(args) -> int:
+    from dynaflow_drake.jax_setup import use_cpu_devices  # JAX: only for this command
+
+    if args.cpu_devices is not None:
+        use_cpu_devices(args.cpu_devices)  # before any JAX computation starts the backend
     from dynaflow_drake.flow.config import TrainConfig  # flax: only for this command
     from dynaflow_drake.flow.train import NonFiniteError, train  # JAX: only for this command
 
@@ -81,6 +89,10 @@ def _sample(args) -> int:
 
 
 def _bench_train(args) -> int:
+    from dynaflow_drake.jax_setup import use_cpu_devices  # JAX: only for this command
+
+    if args.cpu_devices is not None:
+        use_cpu_devices(args.cpu_devices)  # before any JAX computation starts the backend
     from dynaflow_drake.flow.bench import bench_train  # JAX: only for this command
 
     print(json.dumps(bench_train(args.config, args.method, args.batch_size, args.steps, args.lock)))
