@@ -23,7 +23,7 @@ for config in $configs; do
           --out "$out/recovery" --no-progress
       mix="--mix $out/recovery/recovery.npz"
     fi
-    .venv/bin/dynaflow train --dataset "$data" --config "$config" --steps "$total" --out "$run" $resume $mix
+    .venv/bin/dynaflow train --dataset "$data" --config "$config" --steps "$total" --out "$run" $resume $mix --cpu-devices 2
   fi
   $here/grid.sh "$run" "$out/$name"
 done
