@@ -35,17 +35,19 @@ def test_trot_scenario_is_the_papers_scheme():
     o = sc.load_scenario(REPO_ROOT / "scenarios" / "open_loop_chain.yaml")
     assert isinstance(o.controller, sc.OpenLoopChain) and o.controller.num_actions == 450 and o.duration == 9.0
     assert (o.corridor.length, o.corridor.width) == (4.0, 1.0)
+    assert sc.OpenLoopChain().path_keeping is None and sc.OpenLoopChain().actions_per_segment is None  # the paper's chain
 
 
 def test_tags_select_variants_and_dump_round_trips(tmp_path):
     p = _write(tmp_path, """
 duration: 3
 robot: !MujocoGo1 {observation: {latency_ticks: 1, noise_std: {joint_velocity: 0.1}}}
-controller: !OpenLoopChain {num_actions: 20, planner: {flow_steps: 2}}
+controller: !OpenLoopChain {num_actions: 20, planner: {flow_steps: 2}, path_keeping: {path: !Waypoints {points: [[2, 0.5], [4, 0]]}}}
 disturbances: [!Push {magnitude: 10}, !RandomPush {magnitude: [5, 6], seed: 3}]
 """)
     s = sc.load_scenario(p)
     assert isinstance(s.controller, sc.OpenLoopChain) and s.controller.planner.flow_steps == 2
+    assert s.controller.path_keeping.path == sc.Waypoints([[2.0, 0.5], [4.0, 0.0]])
     assert [type(d) for d in s.disturbances] == [sc.Push, sc.RandomPush]
     assert s.robot.observation.noise_std == {"joint_velocity": 0.1}
     again = sc.load_scenario(_write(tmp_path, sc.dump_scenario(s), "dumped.yaml"))
@@ -86,6 +88,12 @@ BAD = {
     "tag on a plain field": ("corridor: !Corridor {}\n", "corridor: unexpected tag"),
     "bad range": ("disturbances: [!RandomPush {magnitude: [5, 1]}]\n", "disturbances[0].magnitude: expected a range"),
     "failure criterion": ("failure: never\n", "failure: expected one of"),
+    "negative path gain": ("controller: !OpenLoopChain {path_keeping: {heading_gain: -1}}\n",
+                           "controller.path_keeping.heading_gain: expected a number >= 0, got -1.0"),
+    "waypoint at the start": ("controller: !OpenLoopChain {path_keeping: {path: !Waypoints {points: [[0, 0]]}}}\n",
+                              "controller.path_keeping.path.points: expected points apart"),
+    "waypoint not a pair": ("controller: !OpenLoopChain {path_keeping: {path: !Waypoints {points: [[1]]}}}\n",
+                            "controller.path_keeping.path.points: expected a list of [forward, left] pairs"),
 }
 
 

@@ -13,7 +13,10 @@ from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
 from dynaflow_drake.robot.config import GO1, REPO_ROOT
 from dynaflow_drake.composition.station import build_diagram, make_station, realize_pushes
 from dynaflow_drake.composition import runner
+from dynaflow_drake.physics.model import keyframe_state
 from dynaflow_drake.systems.command_source import Segment, command_at
+from dynaflow_drake.composition.path_chain import chain_summary
+from dynaflow_drake.systems.open_loop import Chain, chain_plans
 
 SIM_SCENARIOS = [p for p in sorted((REPO_ROOT / "scenarios").glob("*.yaml"))  # not the hardware ones
                  if (yaml_load_data(p.read_text()).get("robot") or {}).get("_tag", "!MujocoGo1") == "!MujocoGo1"]
@@ -162,7 +165,42 @@ def test_open_loop_chain_replay_equals_the_chained_plans():
     np.testing.assert_allclose(X[1:], chain.states, atol=1e-9)
     summary = runner.summarize(built, result)
     assert summary["chain"]["max_state_deviation"] < 1e-9 and summary["chain"]["compared_ticks"] == 450
+    assert summary["chain"]["max_xy_divergence"] < 1e-9 and summary["chain"]["final_xy_divergence"] < 1e-9
     assert set(summary["corridor"]) >= {"reached_end", "stayed_inside", "passed", "max_lateral"}
+    assert summary["corridor_planned"]["max_lateral"] == pytest.approx(summary["corridor"]["max_lateral"], abs=1e-9)
+
+
+class SteeredPlanner(RolloutPlanner):
+    """RolloutPlanner that records the command part of each conditioning vector it is given."""
+
+    def __init__(self):
+        super().__init__()
+        self.commands = []
+
+    def plan(self, x0, c, key=None):
+        self.commands.append(np.array(c[-3:]))
+        return super().plan(x0, c, key)
+
+
+def test_a_steered_chain_plans_each_segment_with_the_command_from_its_start_state():
+    planner, seen = SteeredPlanner(), []
+
+    def steer(t, command, x):
+        seen.append((t, np.array(command), np.array(x)))
+        return command + [0.0, 0.1 * len(seen), 0.0, -0.01 * len(seen)]
+
+    segments = [Segment(0.0, 1, (0.5, 0.0, 0.0), 1.0)]
+    x0 = keyframe_state(GO1)
+    chain = chain_plans(planner, x0, lambda t: command_at(segments, t), 40, GO1, 12, seed=0, progress=False, steer=steer)
+    assert chain.segment_starts == [0, 12, 24, 36] and [t for t, _, _ in seen] == pytest.approx([0.0, 0.24, 0.48, 0.72])
+    np.testing.assert_array_equal(seen[0][2], x0)
+    for j, s in enumerate(chain.segment_starts[1:], start=1):  # steered from the previous segment's last planned state
+        np.testing.assert_array_equal(seen[j][2], chain.states[s - 1])
+        np.testing.assert_allclose(seen[j][1], command_at(segments, s * GO1.control_dt))
+    expected = np.array([command_at(segments, s * GO1.control_dt) + [0.0, 0.1 * (j + 1), 0.0, -0.01 * (j + 1)]
+                         for j, s in enumerate(chain.segment_starts)])
+    np.testing.assert_allclose(chain.commands, expected)
+    np.testing.assert_allclose(np.array(planner.commands), expected[:, 1:])  # what the planner was conditioned on
 
 
 def test_observation_latency_and_noise():
@@ -205,3 +243,18 @@ def test_planner_for_another_robot_is_refused():
     scenario = _scenario("duration: 0.1, controller: !DynaFlow {}")
     with pytest.raises(UserInputError, match=r"controller.planner.checkpoint: .*fields: \['kp'\]"):
         build_diagram(scenario, planner=RolloutPlanner(cfg=dataclasses.replace(GO1, kp=30.0)), progress=False)
+
+
+def test_chain_summary_measures_the_executed_base_against_the_plan():
+    planned = np.zeros((10, 37))
+    planned[:, 0] = np.arange(1, 11) * 0.1
+    X = np.vstack([np.zeros(37), planned])  # X[k + 1] is the state after action k
+    X[6:, 0] += 0.3
+    X[9:, 1] += 0.4  # off by (0.3, 0.4) from tick 8 on
+    chain = Chain(np.zeros((10, 12)), planned, [0, 5], [1.0, 1.0], np.array([[0, 0.5, 0, 0.1], [0, 0.6, 0, -0.2]]))
+    s = chain_summary(chain, X)
+    assert (s["compared_ticks"], s["max_xy_divergence"], s["final_xy_divergence"]) == (10, pytest.approx(0.5), pytest.approx(0.5))
+    assert s["max_base_position_deviation"] == pytest.approx(0.5)
+    assert s["commanded"] == {"vx_min": 0.5, "vx_max": 0.6, "wz_max_abs": 0.2}
+    short = chain_summary(chain, X[:7])  # a run stopped after 6 ticks
+    assert (short["compared_ticks"], short["final_xy_divergence"]) == (6, pytest.approx(0.3))

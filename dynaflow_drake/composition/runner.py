@@ -11,6 +11,7 @@ import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from tqdm import tqdm
 
+from dynaflow_drake.composition.path_chain import chain_summary, start_frame_xy
 from dynaflow_drake.hardware.report import hardware_summary
 from dynaflow_drake.hardware.station import hardware_simulator_config
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
@@ -106,9 +107,7 @@ def summarize(built, result: RunResult) -> dict:
     times, X = result.states()
     height, up_z = failure_limits(built)
     failed = S.failed(X, height, up_z)
-    yaw0 = float(S.yaw(X[0]))
-    rot = np.array([[np.cos(yaw0), np.sin(yaw0)], [-np.sin(yaw0), np.cos(yaw0)]])
-    rel = (X[:, :2] - X[0, :2]) @ rot.T  # [forward, lateral] in the start frame
+    rel = start_frame_xy(X[0], X)  # [forward, lateral] in the start frame
     duration = result.sim_time
     command = result.logs["command"]
     v_body = S.body_linear_velocity(X[:-1])[:, 0]
@@ -143,28 +142,16 @@ def summarize(built, result: RunResult) -> dict:
         "model": cfg.model_path,
     }
     if built.chain is not None:
-        summary["chain"] = _chain_summary(built.chain, X)
+        summary["chain"] = chain_summary(built.chain, X)
     if scenario.corridor is not None:
         summary["corridor"] = _corridor_summary(rel, scenario.corridor.length, scenario.corridor.width)
+        if built.chain is not None:  # the same check on the chained plan's states, from the initial state
+            planned = start_frame_xy(built.x0, np.vstack([built.x0, built.chain.states]))
+            summary["corridor_planned"] = _corridor_summary(planned, scenario.corridor.length, scenario.corridor.width)
     if not built.is_sim:  # phases judged apart (survived: the walk) and the link's timing
 
         summary.update(hardware_summary(built, result))
     return summary
-
-
-def _chain_summary(chain, X: np.ndarray) -> dict:
-    """Executed states X[k+1] (after action k) against the chained plan's states[k]."""
-    n = min(len(chain.states), len(X) - 1)
-    dev = np.abs(X[1 : n + 1] - chain.states[:n])
-    pos = np.linalg.norm(X[1 : n + 1, :3] - chain.states[:n, :3], axis=1)
-    return {
-        "num_actions": int(len(chain.actions)),
-        "segments": len(chain.segment_starts),
-        "compared_ticks": int(n),
-        "max_state_deviation": float(dev.max()) if n else None,
-        "max_base_position_deviation": float(pos.max()) if n else None,
-        "final_base_position_deviation": float(pos[-1]) if n else None,
-    }
 
 
 def _corridor_summary(rel: np.ndarray, length: float, width: float) -> dict:

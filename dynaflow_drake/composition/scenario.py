@@ -113,14 +113,60 @@ class DynaFlow:
 
 
 @dc.dataclass
+class StraightLine:
+    """The line through the chain's start position along its start heading."""
+
+
+@dc.dataclass
+class Waypoints:
+    """The polyline from the chain's start position through `points` ([forward, left] m in the start-heading frame),
+    continued along its last leg."""
+
+    points: typing.List[list[float]] = dc.field(default_factory=lambda: [[1.0, 0.0]])  # pydrake: an inner typing.List fails
+
+
+@dc.dataclass
+class PathKeeping:
+    """Each chain segment's command from the previous segment's planned end state (control.path_keeping): omega_z
+    steers the heading towards the path point `lookahead` m ahead (`heading_gain` rad/s per rad), v_x makes up the
+    lag behind the schedule's progress along the path (`progress_gain` m/s per m, at most `max_speed_change`); the
+    schedule's values plus these, omega_z clipped to +-max_yaw_rate, v_x to >= 0; v_y stays the schedule's."""
+
+    path: typing.Union[StraightLine, Waypoints] = dc.field(default_factory=StraightLine)
+    heading_gain: float = 4.0
+    lookahead: float = 1.0
+    progress_gain: float = 0.5
+    max_yaw_rate: float = 0.8
+    max_speed_change: float = 0.2
+
+    def check(self, need, key: str) -> None:
+        """Value checks; `need(cond, key, expected, got)` raises."""
+        for name in ("heading_gain", "progress_gain"):
+            v = getattr(self, name)
+            need(math.isfinite(v) and v >= 0, f"{key}.{name}", "a number >= 0", v)
+        for name in ("lookahead", "max_yaw_rate", "max_speed_change"):
+            v = getattr(self, name)
+            need(math.isfinite(v) and v > 0, f"{key}.{name}", "a number > 0", v)
+        if isinstance(self.path, Waypoints):
+            pts = self.path.points
+            ok = len(pts) > 0 and all(len(p) == 2 and all(map(math.isfinite, p)) for p in pts)
+            need(ok, f"{key}.path.points", "a list of [forward, left] pairs (m)", pts)
+            legs = zip([[0.0, 0.0]] + pts[:-1], pts)
+            need(all(math.dist(a, b) > 0 for a, b in legs), f"{key}.path.points",
+                 "points apart from each other and from the start [0, 0]", pts)
+
+
+@dc.dataclass
 class OpenLoopChain:
     """Open loop: `num_actions` actions built before the run by chaining plans (each segment starts at the
     previous segment's last planned state; `actions_per_segment` defaults to the planner horizon), then
-    played with no replanning."""
+    played with no replanning. Each segment's command: the schedule's (path_keeping null), or set by
+    `path_keeping` from the previous segment's planned end state."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     num_actions: int = 450
     actions_per_segment: typing.Optional[int] = None
+    path_keeping: typing.Optional[PathKeeping] = None
 
 
 @dc.dataclass
@@ -516,6 +562,8 @@ def _validate_controller(c, need, cfg: Go1Config) -> None:
         need(c.num_actions >= 1, "controller.num_actions", ">= 1", c.num_actions)
         if c.actions_per_segment is not None:
             need(1 <= c.actions_per_segment <= cfg.horizon, "controller.actions_per_segment", f"between 1 and the horizon ({cfg.horizon})", c.actions_per_segment)
+        if c.path_keeping is not None:
+            c.path_keeping.check(need, "controller.path_keeping")
 
 
 # ------------------------------------------------------------------------------ disturbances

@@ -20,6 +20,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.composition.path_chain import chain_steering
 from dynaflow_drake.data.conditioning import gait_id
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.hardware.station import make_hardware_station
@@ -286,7 +287,8 @@ def build_diagram(scenario: sc.Scenario, planner=None, meshcat: Meshcat | None =
             actions = np.zeros((controller.num_actions, S.ACTION_DIM))
         else:
             chain = chain_plans(planner, x0, lambda t: command_at(segments, t), controller.num_actions, cfg,
-                                controller.actions_per_segment, scenario.random_seed, progress)
+                                controller.actions_per_segment, scenario.random_seed, progress,
+                                steer=chain_steering(controller, x0, segments, cfg))
             built["chain"], actions = chain, chain.actions
         action_port = b.AddNamedSystem("open_loop_actions", OpenLoopActionSource(actions, cfg.control_dt)).get_output_port()
     else:

@@ -18,28 +18,34 @@ from dynaflow_drake.systems.planner_system import plan_key
 
 @dataclasses.dataclass
 class Chain:
-    """Chained plans: actions (N, 12), the planned states after each action (N, 37), and the tick at
-    which each segment starts."""
+    """Chained plans: actions (N, 12), the planned states after each action (N, 37), the tick at which each
+    segment starts and the command [gait, v_x, v_y, omega_z] it was planned with."""
 
     actions: np.ndarray
     states: np.ndarray
     segment_starts: list[int]
     latencies_ms: list[float]
+    commands: np.ndarray
 
 
 def chain_plans(planner, x0: np.ndarray, command_at: Callable[[float], np.ndarray], num_actions: int, cfg: Go1Config,
-                actions_per_segment: int | None = None, seed: int = 0, progress: bool = True) -> Chain:
-    """Iterative sampling: segment j is planned from the last planned state of segment j-1 (x0 for j = 0) with
-    the command at its start time; the first actions_per_segment (default: the horizon) actions are kept."""
+                actions_per_segment: int | None = None, seed: int = 0, progress: bool = True,
+                steer: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None) -> Chain:
+    """Iterative sampling: segment j is planned from the last planned state x of segment j-1 (x0 for j = 0) with
+    the command at its start time t (or steer(t, that command, x): plan-level feedback, e.g.
+    control.path_keeping.PathKeeper); the first actions_per_segment (default: the horizon) actions are kept."""
     per = int(actions_per_segment or planner.horizon)
     if not 1 <= per <= planner.horizon:
         raise ValueError(f"chain_plans: expected 1 <= actions_per_segment <= {planner.horizon}, got {per}")
-    actions, states, starts, latencies = [], [], [], []
+    actions, states, starts, latencies, commands = [], [], [], [], []
     x = np.asarray(x0, dtype=float)
     n_segments = -(-num_actions // per)
     for j in tqdm(range(n_segments), desc="chaining plans", unit="plan", disable=not progress):
         tick = j * per
         command = np.asarray(command_at(tick * cfg.control_dt), dtype=float)
+        if steer is not None:
+            command = np.asarray(steer(tick * cfg.control_dt, command, x), dtype=float)
+        commands.append(command)
         c = conditioning(x, int(round(command[0])), command[1:])
         t0 = time.perf_counter()
         X, U = planner.plan(x, c, key=plan_key(seed, j))
@@ -51,7 +57,7 @@ def chain_plans(planner, x0: np.ndarray, command_at: Callable[[float], np.ndarra
         states.append(np.asarray(X[:keep], dtype=float))
         starts.append(tick)
         x = states[-1][-1]
-    return Chain(np.concatenate(actions), np.concatenate(states), starts, latencies)
+    return Chain(np.concatenate(actions), np.concatenate(states), starts, latencies, np.array(commands))
 
 
 class OpenLoopActionSource(LeafSystem):
