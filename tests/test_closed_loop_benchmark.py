@@ -93,6 +93,7 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     assert push[0].controller.planner.checkpoint == ck and push[0].controller.actions_per_plan == 5
     assert isinstance(corridor[0].controller, sc.OpenLoopChain) and corridor[0].controller.num_actions == 450
     assert corridor[0].controller.planner.checkpoint == ck and corridor[0].corridor.width == 1.0
+    assert G.corridor_chain() == {"actions_per_segment": None, "path_keeping": None}  # in results.json
     faster = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(3))
     assert faster[0].controller.actions_per_plan == 3 and G.controller() == G.CONTROLLER
     ensembled = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(1, 4))
@@ -143,3 +144,51 @@ def test_tiny_grid_writes_results_and_backends_agree(tmp_path):
         # same planner noise and timing: only MJX float32 vs MuJoCo C float64 drift separates the two
         assert b["vx_achieved"] == pytest.approx(d["vx_achieved"], abs=0.02)
     assert results["batched"]["trials"][0]["counted_ticks"] == 41  # ticks 20 .. 60 of a 1.2 s run (x_60 at the end)
+
+
+class ClaimsLeftPlanner:
+    """Zero actions (the robot stands), planned states from the MuJoCo rollout but with the base claimed 0.6 m left."""
+
+    def __init__(self):
+        from dynaflow_drake.physics.mujoco_rollout import MujocoRollout
+
+        self.cfg, self.horizon, self.flow_steps = GO1, GO1.horizon, 1
+        self._rollout = MujocoRollout(GO1)
+
+    def plan(self, x0, c, key=None):
+        U = np.zeros((self.horizon, 12))
+        X = self._rollout.rollout(x0, U)
+        X[:, 1] = 0.6
+        return X, U
+
+
+def test_corridor_trials_report_the_planned_and_the_executed_check_and_their_divergence():
+    from dynaflow_drake.benchmark.run import _run_drake
+
+    grid = G.GRIDS["quick"]
+    trial = G.trial_scenarios(G.cells(grid)[-1], grid, str(SMALL), "dynaflow")[0]
+    _, extra = _run_drake(trial, {(str(SMALL), 1): ClaimsLeftPlanner()})
+    assert extra["survived"] and not extra["corridor_reached"] and extra["corridor_inside"] and not extra["corridor_passed"]
+    assert not extra["planned_corridor_passed"] and extra["corridor_max_lateral"] < 0.05
+    assert extra["divergence_max_xy"] == pytest.approx(0.6, abs=0.05) and extra["divergence_final_xy"] == pytest.approx(0.6, abs=0.05)
+    cell = M.pool([{**extra, "fall_time": None, "counted_ticks": 0}, {**extra, "fall_time": None, "counted_ticks": 0,
+                                                                     "divergence_max_xy": 1.0, "corridor_passed": True}])
+    assert (cell["corridor_passed"], cell["corridor_reached"], cell["corridor_inside"], cell["planned_corridor_passed"]) == (1, 0, 2, 0)
+    assert cell["divergence_max_xy_worst"] == 1.0 and cell["divergence_max_xy_mean"] == pytest.approx((extra["divergence_max_xy"] + 1) / 2)
+
+
+def test_the_table_has_the_chains_rows():
+    from dynaflow_drake.benchmark.report import table_markdown
+
+    keys = {f"{a}_{k}_error": None for a in M.AXES for k in ("mean", "rms")}
+    row = {"cell": "corridor trot", "checkpoint": "D", "kind": "corridor", "trials": 10, "survived": 9, "mean_fall_time": 3.0,
+           "counted_ticks": 0, "drift_abs": None, "contact_score": None, **keys, "corridor_passed": 7, "corridor_reached": 8,
+           "corridor_inside": 9, "planned_corridor_passed": 10, "corridor_max_lateral_mean": 0.1, "corridor_max_lateral_worst": 0.6,
+           "divergence_max_xy_mean": 0.25, "divergence_max_xy_worst": 1.5, "divergence_final_xy_mean": 0.2,
+           "divergence_final_xy_worst": 1.25}
+    protocol = {"grid": "g", "seeds": list(range(10)), "backend": "batched", "control_dt": 0.02, "settle_s": 2.0,
+                "controller": G.CONTROLLER, "checkpoints": [], "machine": {"cpu": "c", "jax_backend": "cpu"},
+                "corridor_chain": {"actions_per_segment": 12, "path_keeping": {"path": {"type": "StraightLine"}}}}
+    table = table_markdown({"protocol": protocol, "cells": [row], "wall_s": 1.0})
+    assert "Open-loop chains (12 actions per segment, path keeping on a StraightLine path)" in table
+    assert "| corridor trot | D | 9/10 | 8/10 | 9/10 | 7/10 | 10/10 | 0.100 / 0.600 | 0.250 / 1.500 | 0.200 / 1.250 |" in table

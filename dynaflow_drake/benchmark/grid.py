@@ -102,6 +102,18 @@ def _file_scenario(cell: Cell, name: str):
     return s
 
 
+def corridor_chain() -> dict:
+    """The open-loop chain of the corridor cells (open_loop_chain.yaml's): actions per segment (None: the horizon) and
+    its path keeping (None: the schedule's fixed command), for results.json."""
+    from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
+
+    chain = sc.load_scenario(SCENARIOS / "open_loop_chain.yaml").controller
+    keep = chain.path_keeping
+    if keep is not None:
+        keep = {**dataclasses.asdict(keep), "path": {"type": type(keep.path).__name__, **dataclasses.asdict(keep.path)}}
+    return {"actions_per_segment": chain.actions_per_segment, "path_keeping": keep}
+
+
 def controller(actions_per_plan: int | None = None, ensemble_plans: int | None = None) -> dict:
     """The benchmark's controller settings (CONTROLLER), with another replanning window and plan ensemble if given."""
     horizon = Go1Config.horizon  # the plans' length (every shipped checkpoint's)

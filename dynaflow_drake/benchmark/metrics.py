@@ -94,7 +94,7 @@ def trial_metrics(X: np.ndarray, commands: np.ndarray, cfg: Go1Config, criterion
 
 def pool(trials: list[dict]) -> dict:
     """A cell's metrics over its trials, weighted by counted ticks (RMS pooled as RMS); drift: mean |drift|;
-    mean_fall_time over the trials that fell."""
+    mean_fall_time over the trials that fell; a chain's corridor counts and planned-vs-executed divergence."""
     ts = [t for t in trials if t["counted_ticks"]]
     n = sum(t["counted_ticks"] for t in ts)
     out = {"survived": sum(t["survived"] for t in trials), "trials": len(trials), "counted_ticks": n}
@@ -107,6 +107,11 @@ def pool(trials: list[dict]) -> dict:
     for a in AXES:
         out[f"{a}_rms_error"] = math.sqrt(sum(t[f"{a}_rms_error"] ** 2 * t["counted_ticks"] for t in ts) / n) if n else None
     out["drift_abs"] = sum(abs(t["drift"]) for t in ts) / len(ts) if ts else None
-    if any("corridor_passed" in t for t in trials):
-        out["corridor_passed"] = sum(bool(t.get("corridor_passed")) for t in trials)
+    for key in ("corridor_passed", "corridor_reached", "corridor_inside", "planned_corridor_passed"):
+        if any(key in t for t in trials):
+            out[key] = sum(bool(t.get(key)) for t in trials)
+    for key in ("corridor_max_lateral", "divergence_max_xy", "divergence_final_xy"):  # m: the seeds' mean and worst
+        vals = [t[key] for t in trials if t.get(key) is not None]
+        if vals:
+            out[f"{key}_mean"], out[f"{key}_worst"] = sum(vals) / len(vals), max(vals)
     return out

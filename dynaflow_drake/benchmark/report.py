@@ -36,8 +36,34 @@ def table_markdown(results: dict) -> str:
         lines.append(f"| {r['cell']} | {r['checkpoint']} | {r['survived']}/{r['trials']} | {_f(r['mean_fall_time'], '.2f')} "
                      f"| {measured:.2f} | " + " | ".join(errs) +
                      f" | {_f(r['drift_abs'], '.3f')} | {_f(r['contact_score'], '.2f')} | {corridor} |")
+    lines += _chain_table(results)
     lines += ["", f"Wall time {results['wall_s']:.0f} s on {p['machine']['cpu']} ({p['machine']['jax_backend']})."]
     return "\n".join(lines) + "\n"
+
+
+def _chain_table(results: dict) -> list[str]:
+    """The corridor cells' open-loop chains: the corridor check on the executed and on the planned states, and how far
+    the executed base left the planned one (xy, m)."""
+    rows = [r for r in results["cells"] if "planned_corridor_passed" in r]
+    if not rows:
+        return []
+    chain = results["protocol"].get("corridor_chain") or {}
+    per = chain.get("actions_per_segment") or "16 (the horizon)"
+    keep = chain.get("path_keeping")
+    how = f"path keeping on a {keep['path']['type']} path" if keep else "the schedule's fixed command"
+    out = ["", f"Open-loop chains ({per} actions per segment, {how}): up, reached the corridor's end, stayed inside "
+           "until then, passed (both), on the executed states and on the chained plan's; max lateral offset (mean / "
+           "worst seed); planned-vs-executed base xy divergence, max over the run and final (mean / worst seed).", "",
+           "| cell | checkpoint | up | reached | inside | passed | planned: passed | max lateral (m) | divergence max (m) "
+           "| divergence final (m) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        n = r["trials"]
+        spread = [f"{_f(r.get(f'{k}_mean'), '.3f')} / {_f(r.get(f'{k}_worst'), '.3f')}"
+                  for k in ("corridor_max_lateral", "divergence_max_xy", "divergence_final_xy")]
+        out.append(f"| {r['cell']} | {r['checkpoint']} | {r['survived']}/{n} | {r['corridor_reached']}/{n} | "
+                   f"{r['corridor_inside']}/{n} | {r['corridor_passed']}/{n} | {r['planned_corridor_passed']}/{n} | "
+                   + " | ".join(spread) + " |")
+    return out
 
 
 def speed_figure_png(results: dict) -> bytes:

@@ -93,6 +93,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
             "control_dt": cfg.control_dt, "ramp_s": G.RAMP_S,
             "settle_s": grid.settle_s, "start": "the robot model's keyframe (standing)", "robot_model_hash": model_hash(cfg),
             "checkpoints": [dataclasses.asdict(ck) for ck in checkpoints], "machine": machine_info(),
+            "corridor_chain": G.corridor_chain() if grid.corridor_gaits else None,
             "created_at": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         },
         "wall_s": time.perf_counter() - t0,
@@ -128,5 +129,9 @@ def _run_drake(trial: sc.Scenario, planners: dict) -> tuple[np.ndarray, dict]:
     s = summarize(built, result)
     extra = {"survived": s["survived"], "fall_time": s["fall_time"]}
     if "corridor" in s:
-        extra.update(corridor_passed=s["corridor"]["passed"], corridor_max_lateral=s["corridor"]["max_lateral"])
+        extra.update(corridor_passed=s["corridor"]["passed"], corridor_max_lateral=s["corridor"]["max_lateral"],
+                     corridor_reached=s["corridor"]["reached_end"], corridor_inside=s["corridor"]["stayed_inside"])
+    if "corridor_planned" in s:  # the chain: its plan's own corridor check and how far the execution left the plan
+        extra.update(planned_corridor_passed=s["corridor_planned"]["passed"],
+                     divergence_max_xy=s["chain"]["max_xy_divergence"], divergence_final_xy=s["chain"]["final_xy_divergence"])
     return result.states()[1], extra
