@@ -93,7 +93,9 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     assert push[0].controller.planner.checkpoint == ck and push[0].controller.actions_per_plan == 5
     assert isinstance(corridor[0].controller, sc.OpenLoopChain) and corridor[0].controller.num_actions == 450
     assert corridor[0].controller.planner.checkpoint == ck and corridor[0].corridor.width == 1.0
-    assert G.corridor_chain() == {"actions_per_segment": None, "path_keeping": None}  # in results.json
+    chain = G.corridor_chain()  # what results.json records of the corridor cells' chain
+    assert chain["actions_per_segment"] == corridor[0].controller.actions_per_segment == 12
+    assert chain["path_keeping"]["path"] == {"type": "StraightLine"} and chain["path_keeping"]["heading_gain"] == 4.0
     faster = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(3))
     assert faster[0].controller.actions_per_plan == 3 and G.controller() == G.CONTROLLER
     ensembled = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(1, 4))

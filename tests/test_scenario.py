@@ -35,6 +35,7 @@ def test_trot_scenario_is_the_papers_scheme():
     o = sc.load_scenario(REPO_ROOT / "scenarios" / "open_loop_chain.yaml")
     assert isinstance(o.controller, sc.OpenLoopChain) and o.controller.num_actions == 450 and o.duration == 9.0
     assert (o.corridor.length, o.corridor.width) == (4.0, 1.0)
+    assert o.controller.actions_per_segment == 12 and isinstance(o.controller.path_keeping.path, sc.StraightLine)
     assert sc.OpenLoopChain().path_keeping is None and sc.OpenLoopChain().actions_per_segment is None  # the paper's chain
 
 

@@ -154,7 +154,7 @@ def test_open_loop_chain_replay_equals_the_chained_plans():
                                 overrides=["visualization.replay_html=false", "plots=false"])
     built, result = _run(scenario, RolloutPlanner(amplitude=0.3))
     chain = built.chain
-    assert chain.actions.shape == (450, 12) and chain.states.shape == (450, 37) and len(chain.segment_starts) == 29
+    assert chain.actions.shape == (450, 12) and chain.states.shape == (450, 37) and len(chain.segment_starts) == 38
     # each segment starts from the previous segment's last planned state
     rollout = MujocoRollout(GO1)
     for s in chain.segment_starts[1:]:
