@@ -15,24 +15,32 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
-# (label, extra XLA flags, extra bench arguments)
+TWO = "--xla_force_host_platform_device_count=2"
+# (label, XLA flags, extra bench arguments, training-config keys over the --config preset)
 LEVERS = [
-    ("baseline (1 device, batch 64)", "", []),
-    ("batch 128", "", ["--batch-size", "128"]),
-    ("2 CPU devices (data parallel), batch 64", "--xla_force_host_platform_device_count=2", []),
-    ("2 CPU devices, batch 128", "--xla_force_host_platform_device_count=2", ["--batch-size", "128"]),
-    ("Eigen single-threaded, batch 64", "--xla_cpu_multi_thread_eigen=false", []),
-    ("2 CPU devices, Eigen single-threaded, batch 64",
-     "--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false", []),
+    ("baseline (1 device, batch 64)", "", [], {}),
+    ("batch 128", "", ["--batch-size", "128"], {}),
+    ("2 CPU devices (data parallel), batch 64", TWO, [], {}),
+    ("2 CPU devices, batch 128", TWO, ["--batch-size", "128"], {}),
+    ("2 CPU devices, Eigen single-threaded", f"{TWO} --xla_cpu_multi_thread_eigen=false", [], {}),
+    ("2 CPU devices, Φ unrolled x2", TWO, [], {"phi_unroll": 2}),
+    ("2 CPU devices, bfloat16 network", TWO, [], {"network_dtype": "bfloat16"}),
 ]
 
 
-def bench(flags: str, args: list[str], config: str, steps: int) -> dict:
-    """One `dynaflow bench train` run in a fresh process with these XLA flags; its JSON result."""
+def bench(flags: str, args: list[str], config: str, steps: int, keys: dict) -> dict:
+    """One `dynaflow bench train` run in a fresh process with these XLA flags and config keys; its JSON result."""
     env = {**os.environ, "XLA_FLAGS": flags}
-    cmd = [sys.executable, "-m", "dynaflow_drake.cli", "bench", "train", "--config", config, "--steps", str(steps), *args]
-    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    with tempfile.TemporaryDirectory() as tmp:
+        if keys:
+            path = Path(tmp) / "config.yaml"
+            path.write_text(json.dumps({"preset": config, **keys}))  # JSON is YAML
+            config = str(path)
+        cmd = [sys.executable, "-m", "dynaflow_drake.cli", "bench", "train", "--config", config, "--steps", str(steps), *args]
+        out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
@@ -44,11 +52,11 @@ def main() -> int:
     a = p.parse_args()
     print("| lever | step (ms) | CPU per step (ms) | windows/s | CPU ms per window | compile (s) | load before |")
     print("|---|---|---|---|---|---|---|")
-    for label, flags, args in LEVERS:
+    for label, flags, args, keys in LEVERS:
         if a.only and not any(s in label for s in a.only):
             continue
         load = os.getloadavg()[0]
-        r = bench(flags, args, a.config, a.steps)
+        r = bench(flags, args, a.config, a.steps, keys)
         print(f"| {label} | {r['step_ms']:.0f} | {r['cpu_ms_per_step']:.0f} | {r['windows_per_s']:.0f} | "
               f"{r['cpu_ms_per_step'] / r['batch_size']:.2f} | {r['compile_s']:.0f} | {load:.1f} |", flush=True)
     return 0
