@@ -28,6 +28,8 @@ LEVERS = [
     ("2 CPU devices, Eigen single-threaded", f"{TWO} --xla_cpu_multi_thread_eigen=false", [], {}),
     ("2 CPU devices, Φ unrolled x2", TWO, [], {"phi_unroll": 2}),
     ("2 CPU devices, bfloat16 network", TWO, [], {"network_dtype": "bfloat16"}),
+    ("2 CPU devices, network d_model 192 (2.2 M parameters)", TWO, [],
+     {"model": {"d_model": 192, "num_heads": 4, "depth": 3, "cond_hidden": 256, "time_freqs": 64}}),
 ]
 
 
