@@ -121,9 +121,12 @@ def test_sae_separates_feasible_from_infeasible_transitions(cfg, home):
     feasible, infeasible = r[:16], r[16:]
     assert np.median(feasible) < 0.1, feasible
     assert infeasible.min() > 2.0, infeasible
-    # The residual is what the actions really do (MuJoCo C replay; MJX float32 differs by ~1e-4).
+    # The residual is what the actions really do (MuJoCo C replay; MJX float32 differs by ~1e-4). An infeasible
+    # target drives the solver to hard contacts, where float32 MJX and float64 C part by up to ~2 (measured on
+    # an AMD EPYC): there the replay only has to stay infeasible too.
     replay = np.linalg.norm(np.stack([sim.step(a, b) for a, b in zip(np.concatenate([x, x]), u)]) - np.concatenate([x_next, bad]), axis=1)
-    np.testing.assert_allclose(replay, r, atol=2e-3)
+    np.testing.assert_allclose(replay[:16], feasible, atol=2e-3)
+    assert replay[16:].min() > 2.0, replay[16:]
     # sae() on trajectories (N, T, 37): per-transition values shaped (N, T-1); the first trajectory's
     # transitions get the same starts as above (the random candidates are drawn per transition index).
     per_traj = sae(cfg, np.stack([X[:17], X[:17]]))
