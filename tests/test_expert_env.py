@@ -137,3 +137,31 @@ def test_fall_ends_episode_and_reset_samples_a_new_one(cfg, env, home):
     assert abs(float(nstate.pipeline_state[0, 2]) - home[2]) < 0.02
     assert int(nstate.info["step"][0]) == 0 and int(nstate.info["step"][1]) == 1
     assert not np.allclose(nstate.info["command"][0], state.info["command"][0])
+
+
+def test_gait_switches_at_its_step_and_episodes_without_switches_keep_their_gait(cfg, env, env_fns, home):
+    reset, step = env_fns
+    lo, hi = (round(s / cfg.control_dt) for s in EnvConfig().gait_switch_seconds)
+    state = reset(jax.random.PRNGKey(5))
+    state = state.replace(pipeline_state=jnp.asarray(home, jnp.float32))
+    for next_switch in (2, -1):
+        s = state.replace(info={**state.info, "next_switch": jnp.asarray(next_switch, jnp.int32)})
+        gaits, pending = [int(s.info["gait"])], []
+        for _ in range(3):
+            s = step(s, jnp.zeros(12))
+            gaits.append(int(s.info["gait"]))
+            pending.append(int(s.info["next_switch"]))
+        if next_switch == -1:
+            assert gaits == [gaits[0]] * 4 and pending == [-1] * 3
+        else:
+            assert gaits[:2] == [gaits[0]] * 2 and gaits[2:] == [1 - gaits[0]] * 2, gaits
+            assert pending[0] == 2 and 2 + lo <= pending[1] == pending[2] <= 2 + hi
+
+
+def test_reset_draws_switching_and_single_gait_episodes(env):
+    keys = jax.random.split(jax.random.PRNGKey(0), 400)
+    first = np.asarray(jax.jit(jax.vmap(env.reset))(keys).info["next_switch"])
+    lo, hi = (round(s / env.cfg.control_dt) for s in env.env_cfg.gait_switch_seconds)
+    switching = first > 0
+    assert abs(switching.mean() - env.env_cfg.gait_switch_episode_prob) < 0.07
+    assert np.all(first[~switching] == -1) and lo <= first[switching].min() and first[switching].max() <= hi

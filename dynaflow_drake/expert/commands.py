@@ -22,10 +22,13 @@ def register(subparsers, bench) -> None:
 
     train = expert.add_parser("train", help="train the expert with brax PPO on MJX (needs the `expert` extra; a GPU for the gpu config)")
     train.add_argument("--out", type=Path, required=True, help="run folder: expert_policy.npz, training_curve.json/.png")
-    train.add_argument("--config", default="gpu", help="PPO preset: gpu (one H100, ~7 min) or cpu-tiny (smoke run)")
+    train.add_argument("--config", default="gpu",
+                       help="PPO preset: gpu (one H100, ~7 min), cpu (a fine-tune on a 2-core CPU, 2 h) or cpu-tiny (smoke run)")
     train.add_argument("--timesteps", type=int, help="environment steps (default: the preset's)")
     train.add_argument("--max-minutes", type=float, help="wall-clock budget; training stops at the first evaluation past it")
     train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--init-from", type=Path, help="start from this policy file (a fine-tune; its value network starts fresh)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest evaluation")
     train.set_defaults(func=_train)
 
     ev = expert.add_parser("eval", help="fall rate, v_x tracking per speed bin and gait contact-pattern score over 5 s rollouts")
@@ -53,7 +56,8 @@ def _train(args) -> int:
         ppo = dataclasses.replace(ppo, max_minutes=args.max_minutes)
     if importlib.util.find_spec("brax") is None:
         raise UserInputError("expert train needs brax: pip install -e '.[expert]'")
-    summary = train(args.out, GO1, ppo, seed=args.seed, log=lambda s: print(s, flush=True))
+    summary = train(args.out, GO1, ppo, seed=args.seed, init_from=args.init_from, resume=args.resume,
+                    log=lambda s: print(s, flush=True))
     print(json.dumps(summary))
     return 0
 

@@ -6,8 +6,10 @@ kinematics of the resulting state. The env's pipeline_state is the 37-d state it
 
 Episodes: a command (v_x, v_y, omega_z) uniform over the spec's ranges, resampled every
 `command_resample_steps`; a gait uniform over the spec's gaits; a random clock phase; the keyframe
-pose with small joint and velocity noise. An episode ends when the base falls (Go1Config fail
-thresholds) or the state stops being finite. Rewards are documented in docs/expert.md.
+pose with small joint and velocity noise. In a fraction `gait_switch_episode_prob` of the episodes the
+gait switches to another one every U(gait_switch_seconds) s (the clock runs on), and the command is
+resampled with such a switch with probability `switch_command_prob`. An episode ends when the base
+falls (Go1Config fail thresholds) or the state stops being finite. Rewards are documented in docs/expert.md.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import JOINT_KINDS, Go1Config
 
 # Keys the env keeps in State.info (the wrappers add their own).
-ENV_INFO_KEYS = ("rng", "command", "gait", "phase", "last_action", "feet", "step")
+ENV_INFO_KEYS = ("rng", "command", "gait", "phase", "last_action", "feet", "step", "next_switch")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +63,9 @@ class EnvConfig:
     termination_penalty: float = 1.0  # subtracted (unscaled) on the step the robot falls
     init_joint_noise: float = 0.1  # rad, uniform
     init_velocity_noise: float = 0.2  # m/s and rad/s, uniform on the base twist
+    gait_switch_episode_prob: float = 0.75  # fraction of episodes whose gait switches mid-episode; the rest keep one gait
+    gait_switch_seconds: tuple[float, float] = (0.5, 3.0)  # time between switches, uniform
+    switch_command_prob: float = 0.5  # probability that a switch also resamples the command
     weights: RewardWeights = dataclasses.field(default_factory=RewardWeights)
 
     def to_dict(self) -> dict:
@@ -71,6 +76,12 @@ class EnvConfig:
 def sample_command(spec: O.ExpertSpec, key):
     """A command (3,) uniform over the spec's ranges."""
     return jax.random.uniform(key, (3,), minval=jnp.asarray(spec.command_low), maxval=jnp.asarray(spec.command_high))
+
+
+def switch_delay(env_cfg: EnvConfig, control_dt: float, key):
+    """Control steps (>= 1) until the next gait switch, uniform over env_cfg.gait_switch_seconds."""
+    lo, hi = env_cfg.gait_switch_seconds
+    return jnp.maximum(jnp.round(jax.random.uniform(key, (), minval=lo, maxval=hi) / control_dt), 1).astype(jnp.int32)
 
 
 def motor_torque(cfg: Go1Config, x, u):
@@ -136,7 +147,7 @@ class Go1GaitEnv(Env):
 
     def reset(self, rng) -> State:
         """A fresh episode from key rng."""
-        rng, k_cmd, k_gait, k_phase, k_q, k_v = jax.random.split(rng, 6)
+        rng, k_cmd, k_gait, k_phase, k_q, k_v, k_sw, k_delay = jax.random.split(rng, 8)
         e = self.env_cfg
         x = _home(self.cfg)
         x = x.at[S.JOINT_POS].add(jax.random.uniform(k_q, (S.NU,), minval=-e.init_joint_noise, maxval=e.init_joint_noise))
@@ -149,12 +160,15 @@ class Go1GaitEnv(Env):
             "last_action": jnp.zeros(S.NU),
             "feet": self.feet.positions(x),
             "step": jnp.zeros((), jnp.int32),
+            # step of the next gait switch; -1: this episode keeps its gait
+            "next_switch": jnp.where(jax.random.uniform(k_sw) < e.gait_switch_episode_prob,
+                                     switch_delay(e, self.cfg.control_dt, k_delay), -1),
         }
         metrics = {name: jnp.zeros(()) for name in self.reward_names}
         return State(pipeline_state=x, obs=self._obs(x, info), reward=jnp.zeros(()), done=jnp.zeros(()), metrics=metrics, info=info)
 
     def step(self, state: State, action) -> State:
-        """One control step: Φ(x, clip(action)), rewards, fall test, command resampling."""
+        """One control step: Φ(x, clip(action)), rewards, fall test, gait switch and command resampling."""
         info = state.info
         x = state.pipeline_state
         u = jnp.clip(action, -1.0, 1.0)
@@ -168,11 +182,17 @@ class Go1GaitEnv(Env):
         terms = reward_terms(self.cfg, self.spec, self.env_cfg, x, u, x1, info, feet1, phase1)
         reward = total_reward(self.cfg, self.env_cfg, terms, done)
 
-        rng, k_cmd = jax.random.split(info["rng"])
+        rng, k_cmd, k_gait, k_delay, k_with = jax.random.split(info["rng"], 5)
         step = info["step"] + 1
-        resample = (step % self.env_cfg.command_resample_steps) == 0
+        switch = step == info["next_switch"]
+        n_gaits = len(self.spec.gaits)
+        gait = jnp.where(switch, (info["gait"] + jax.random.randint(k_gait, (), 1, max(n_gaits, 2))) % n_gaits, info["gait"])
+        next_switch = jnp.where(switch, step + switch_delay(self.env_cfg, self.cfg.control_dt, k_delay), info["next_switch"])
+        resample = ((step % self.env_cfg.command_resample_steps) == 0) | (
+            switch & (jax.random.uniform(k_with) < self.env_cfg.switch_command_prob))
         command = jnp.where(resample, sample_command(self.spec, k_cmd), info["command"])
-        info = {**info, "rng": rng, "command": command, "phase": phase1, "last_action": u, "feet": feet1, "step": step}
+        info = {**info, "rng": rng, "command": command, "gait": gait, "phase": phase1, "last_action": u, "feet": feet1,
+                "step": step, "next_switch": next_switch}
         obs = self._obs(x1, info)
         return state.replace(pipeline_state=x1, obs=obs, reward=jnp.where(finite, reward, -self.env_cfg.termination_penalty),
                              done=done, metrics={**state.metrics, **terms}, info=info)
@@ -198,7 +218,7 @@ class Go1GaitEnv(Env):
 
 
 class FullResetWrapper(Wrapper):
-    """Auto-reset that starts a genuinely new episode (new command, gait, phase, noise) when done.
+    """Auto-reset that starts a genuinely new episode (new command, gait, switch times, phase, noise) when done.
 
     brax's AutoResetWrapper restores the first state of each env and keeps its info; this one calls the
     env's reset with the env's own key, so every episode is freshly sampled. Wrapper keys (episode

@@ -2,14 +2,17 @@
 
 brax is imported here only (the `expert` extra). Outputs in the run folder: expert_policy.npz
 (rewritten after every evaluation, so a run cut short still leaves its latest policy),
-training_curve.json and training_curve.png.
+training_curve.json, training_curve.png and train_state.npz (brax's params and the progress at the latest
+evaluation: `resume=True` continues from it). A run may start from a policy file (`init_from`: a fine-tune).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import time
+import warnings
 from pathlib import Path
 
 import jax
@@ -19,7 +22,8 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.expert import observations as O
-from dynaflow_drake.expert.policy import ACTIVATIONS, POLICY_FILE, PolicyWeights, save_policy
+from dynaflow_drake.expert.policy import ACTIVATIONS, POLICY_FILE, PolicyWeights, check_conventions, read_policy, save_policy
+from dynaflow_drake.expert.train_state import TRAIN_STATE, load_state, params_from_policy, save_state
 from dynaflow_drake.io import png_bytes, write_bytes_atomic, write_json_atomic
 from dynaflow_drake.machine import machine_info
 from dynaflow_drake.physics.model import model_hash
@@ -27,6 +31,7 @@ from dynaflow_drake.robot.config import Go1Config
 
 CURVE_JSON = "training_curve.json"
 CURVE_PNG = "training_curve.png"
+INIT_COUNT = 1_000_000  # samples the observation statistics of an --init-from policy weigh at the start of a fine-tune
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +68,12 @@ PRESETS = {
     "gpu": PPOConfig(num_timesteps=300_000_000, num_envs=8192, batch_size=256, num_minibatches=32, unroll_length=20,
                      num_updates_per_batch=4, num_evals=21, num_eval_envs=256, episode_length=500,
                      policy_hidden=(512, 256, 128), value_hidden=(512, 256, 128), max_minutes=7.0),
+    # A fine-tune on a 2-core CPU (hours, --init-from the shipped policy): the gpu layout's minibatch size and SGD
+    # steps per environment step with 256 envs, evaluations every ~2 M steps, and a third of its learning rate,
+    # since the value network starts fresh.
+    "cpu": PPOConfig(num_timesteps=60_000_000, num_envs=256, batch_size=256, num_minibatches=8, unroll_length=20,
+                     num_updates_per_batch=4, num_evals=31, num_eval_envs=128, episode_length=500,
+                     policy_hidden=(512, 256, 128), value_hidden=(512, 256, 128), learning_rate=1e-4, max_minutes=120.0),
     # A 1-3 min CPU smoke run (one training epoch): the whole pipeline, no useful policy.
     "cpu-tiny": PPOConfig(num_timesteps=1_000, num_envs=8, batch_size=8, num_minibatches=2, unroll_length=10,
                           num_updates_per_batch=1, num_evals=2, num_eval_envs=4, episode_length=40,
@@ -127,9 +138,62 @@ class _Budget(Exception):
     """Raised from the progress callback when the wall-clock budget is spent."""
 
 
+def _settings(ppo: PPOConfig, env_cfg, spec: O.ExpertSpec, seed: int) -> dict:
+    """What a resumed run must share with the run it continues (as JSON; the budget and step cap may differ)."""
+    return json.loads(json.dumps({"ppo_config": {**ppo.to_dict(), "max_minutes": None, "num_timesteps": None}, "env_config": env_cfg.to_dict(),
+                                  "spec": spec.to_dict(), "seed": seed}))
+
+
+def _epoch_steps(ppo: PPOConfig) -> int:
+    """Environment steps between two evaluations, as brax rounds them."""
+    per_step = ppo.batch_size * ppo.unroll_length * ppo.num_minibatches
+    return int(np.ceil(ppo.num_timesteps / (max(ppo.num_evals - 1, 1) * per_step))) * per_step
+
+
+def _template(env, network_factory, seed: int):
+    """brax's (normalizer, policy, value) params at initialisation: the tree a state or policy file is read into."""
+    from brax.training.acme import running_statistics, specs  # brax: the optional `expert` extra
+
+    nets = network_factory(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+    shapes = {k: specs.Array(v, jnp.dtype("float32")) for k, v in env.observation_size.items()}
+    k_policy, k_value = jax.random.split(jax.random.PRNGKey(seed))
+    return running_statistics.init_state(shapes), nets.policy_network.init(k_policy), nets.value_network.init(k_value)
+
+
+def _start(out: Path, cfg: Go1Config, template, settings: dict, init_from, resume: bool):
+    """(restore params or None, progress, curve) of a new run, a fine-tune from init_from, or a resumed run."""
+    state_path = out / TRAIN_STATE
+    if resume:
+        if init_from is not None:
+            raise UserInputError("--init-from: a resumed run continues from its own state; leave --init-from out")
+        if not state_path.is_file():
+            raise UserInputError(f"--resume: {state_path} not found (no training run to continue in {out})")
+        params, progress = load_state(state_path, template)
+        diff = sorted(k for k, v in settings.items() if progress["settings"].get(k) != v)
+        if diff:
+            raise UserInputError(f"--resume: {out} was trained with other settings ({', '.join(diff)}); pass the same --config and --seed")
+        return params, progress, json.loads((out / CURVE_JSON).read_text())["curve"]
+    if state_path.exists():
+        raise UserInputError(f"{out}: holds a training run; pass --resume to continue it, or pick a new --out")
+    params, source = None, None
+    if init_from is not None:
+        weights = read_policy(Path(init_from))
+        with warnings.catch_warnings():  # a fine-tune on changed model files is the point: only conventions must match
+            warnings.simplefilter("ignore")
+            check_conventions(weights.meta, cfg, str(init_from))
+        if weights.meta["spec"] != settings["spec"] or weights.meta.get("activation") != settings["ppo_config"]["activation"]:
+            raise UserInputError(f"--init-from {init_from}: its gaits, clock, command range or activation differ from the run's")
+        params = params_from_policy(template, weights, INIT_COUNT, str(init_from))
+        source = {"path": str(init_from), "model_hash": weights.meta.get("model_hash"),
+                  "env_steps": weights.meta.get("training", {}).get("env_steps")}
+    progress = {"settings": settings, "init_from": source, "env_steps": 0, "wall_s": 0.0, "cpu_s": 0.0, "segments": 0}
+    return params, progress, []
+
+
 def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.ExpertSpec = O.ExpertSpec(),
-          env_cfg=None, log=print) -> dict:
-    """Train with brax PPO; write the policy file and training curve to out; return a summary dict."""
+          env_cfg=None, init_from=None, resume: bool = False, log=print) -> dict:
+    """Train with brax PPO (from scratch, from the policy file init_from, or resuming the run in out); write the
+    policy file, training curve and training state to out; return a summary dict."""
     from brax.training.agents.ppo import networks as ppo_networks  # brax: the optional `expert` extra
     from brax.training.agents.ppo import train as ppo_train  # brax: the optional `expert` extra
 
@@ -140,30 +204,38 @@ def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.Expe
     _install_jax_compat()
     env_cfg = env_cfg or EnvConfig()
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     env = Go1GaitEnv(cfg, spec, env_cfg)
     network_factory = functools.partial(
         ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=ppo.policy_hidden, value_hidden_layer_sizes=ppo.value_hidden,
         activation=ACTIVATIONS[ppo.activation], policy_obs_key="state", value_obs_key="privileged_state")
+    settings = _settings(ppo, env_cfg, spec, seed)
+    restore, progress, curve = _start(out, cfg, _template(env, network_factory, seed), settings, init_from, resume)
+    out.mkdir(parents=True, exist_ok=True)
+    done, segment = progress["env_steps"], progress["segments"]
     base_meta = {
         "obs_version": O.OBS_VERSION, "obs_layout": [list(b) for b in O.obs_layout(spec)], "spec": spec.to_dict(),
         "go1_config": cfg.to_dict(), "model_hash": model_hash(cfg), "activation": ppo.activation,
         "policy_hidden": list(ppo.policy_hidden), "env_config": env_cfg.to_dict(), "ppo_config": ppo.to_dict(), "seed": seed,
-        "machine": machine_info(),
+        "machine": machine_info(), "init_from": progress["init_from"],
     }
-    curve: list[dict] = []
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     latest: dict = {}
 
+    def training_meta(step, complete):
+        return {"env_steps": done + int(step), "wall_s": progress["wall_s"] + time.perf_counter() - t0,
+                "cpu_s": progress["cpu_s"] + time.process_time() - c0, "segments": segment + 1, "complete": complete}
+
     def on_params(step, make_policy, params):
-        latest.update(step=int(step), wall_s=time.perf_counter() - t0)
-        meta = {**base_meta, "training": {"env_steps": int(step), "wall_s": latest["wall_s"], "complete": False}}
+        meta = {**base_meta, "training": training_meta(step, False)}
         save_policy(out / POLICY_FILE, _policy_weights(params, meta))
-        latest["weights"] = (params, meta)
+        latest.update(step=done + int(step), params=params, meta=meta)
 
     def on_progress(step, metrics):
         elapsed = time.perf_counter() - t0
-        row = {"steps": int(step), "elapsed_s": elapsed,
+        interval, latest["last_eval_s"] = elapsed - latest.get("last_eval_s", elapsed), elapsed
+        if step == 0 and done > 0:
+            return  # the resumed run's first evaluation repeats the last one recorded
+        row = {"steps": done + int(step), "elapsed_s": progress["wall_s"] + elapsed,
                "eval_reward": float(metrics.get("eval/episode_reward", np.nan)),
                "eval_reward_std": float(metrics.get("eval/episode_reward_std", np.nan)),
                "eval_episode_length": float(metrics.get("eval/avg_episode_length", np.nan)),
@@ -172,37 +244,42 @@ def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.Expe
                          if k.startswith("eval/episode_") and not k.endswith("_std") and k != "eval/episode_reward"}}
         curve.append(row)
         write_json_atomic(out / CURVE_JSON, {"curve": curve, "ppo_config": ppo.to_dict(), "seed": seed})
-        log(f"[expert train] {step:>12,} / {ppo.num_timesteps:,} steps  {elapsed:7.1f} s  "
+        if step > 0:  # brax reports the first evaluation before it hands over the params
+            t = training_meta(step, False)
+            save_state(out / TRAIN_STATE, latest["params"], {**progress, **{k: t[k] for k in ("env_steps", "wall_s", "cpu_s", "segments")}})
+        log(f"[expert train] {row['steps']:>12,} / {ppo.num_timesteps:,} steps  {elapsed:7.1f} s  "
             f"{row['train_sps']:>9,.0f} steps/s  eval reward {row['eval_reward']:.3f} ± {row['eval_reward_std']:.3f}  "
             f"episode length {row['eval_episode_length']:.0f}")
         # Stop when another evaluation interval (as long as the last one) would overrun the budget.
-        interval = elapsed - curve[-2]["elapsed_s"] if len(curve) > 1 else 0.0
-        if ppo.max_minutes is not None and step < ppo.num_timesteps and elapsed + interval > 60.0 * ppo.max_minutes:
+        if ppo.max_minutes is not None and step > 0 and done + step < ppo.num_timesteps and elapsed + interval > 60.0 * ppo.max_minutes:
             raise _Budget
 
-    log(f"[expert train] {ppo.num_timesteps:,} steps, {ppo.num_envs} envs, seed {seed}, on {jax.default_backend()}; "
-        "compiling (minutes on CPU) ...")
+    epoch = _epoch_steps(ppo)
+    epochs = int(np.ceil((ppo.num_timesteps - done) / epoch))
+    if epochs <= 0:
+        raise UserInputError(f"--resume: the run in {out} is complete ({done:,} of {ppo.num_timesteps:,} steps); raise --timesteps to go on")
+    log(f"[expert train] {ppo.num_timesteps - done:,} steps to go ({done:,} done), {ppo.num_envs} envs, seed {seed}, "
+        f"on {jax.default_backend()}{', from ' + str(init_from) if init_from else ''}; compiling (minutes on CPU) ...")
     stopped_early = False
     try:
         ppo_train.train(
-            environment=env, num_timesteps=ppo.num_timesteps, num_envs=ppo.num_envs, episode_length=ppo.episode_length,
+            environment=env, num_timesteps=epochs * epoch, num_envs=ppo.num_envs, episode_length=ppo.episode_length,
             wrap_env_fn=wrap_for_training, batch_size=ppo.batch_size, num_minibatches=ppo.num_minibatches,
             unroll_length=ppo.unroll_length, num_updates_per_batch=ppo.num_updates_per_batch,
             discounting=ppo.discounting, learning_rate=ppo.learning_rate, entropy_cost=ppo.entropy_cost,
             max_grad_norm=ppo.max_grad_norm, clipping_epsilon=ppo.clipping_epsilon, gae_lambda=ppo.gae_lambda,
-            normalize_observations=True, num_evals=ppo.num_evals, num_eval_envs=ppo.num_eval_envs,
-            deterministic_eval=True, network_factory=network_factory, seed=seed,
+            normalize_observations=True, num_evals=epochs + 1, num_eval_envs=ppo.num_eval_envs,
+            deterministic_eval=True, network_factory=network_factory, seed=seed + segment, restore_params=restore,
             progress_fn=on_progress, policy_params_fn=on_params)
     except _Budget:
         stopped_early = True
         log(f"[expert train] wall-clock budget of {ppo.max_minutes} min reached; keeping the policy at step {latest['step']:,}")
-    params, meta = latest["weights"]
-    meta = {**meta, "training": {"env_steps": latest["step"], "wall_s": latest["wall_s"], "complete": not stopped_early,
-                                 "stopped_by_budget": stopped_early,
-                                 "final_eval_reward": curve[-1]["eval_reward"] if curve else None}}
-    save_policy(out / POLICY_FILE, _policy_weights(params, meta))
+    meta = {**latest["meta"], "training": {**training_meta(latest["step"] - done, latest["step"] >= ppo.num_timesteps),
+                                           "stopped_by_budget": stopped_early,
+                                           "final_eval_reward": curve[-1]["eval_reward"] if curve else None}}
+    save_policy(out / POLICY_FILE, _policy_weights(latest["params"], meta))
     if curve:
         _plot_curve(out / CURVE_PNG, curve)
     summary = {"policy": str(out / POLICY_FILE), "curve": str(out / CURVE_JSON), **meta["training"]}
-    log(f"[expert train] wrote {out / POLICY_FILE} ({latest['step']:,} steps, {latest['wall_s']:.0f} s)")
+    log(f"[expert train] wrote {out / POLICY_FILE} ({latest['step']:,} steps, {meta['training']['wall_s']:.0f} s)")
     return summary
