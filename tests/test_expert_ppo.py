@@ -3,6 +3,7 @@ reloads and acts without brax, matching brax's own deterministic action."""
 
 import dataclasses
 import json
+import shutil
 import subprocess
 import sys
 
@@ -16,10 +17,12 @@ pytest.importorskip("brax")
 from dynaflow_drake.cli import main  # noqa: E402
 from dynaflow_drake.errors import UserInputError  # noqa: E402
 from dynaflow_drake.expert.policy import ACTIVATIONS, load_expert, mlp_action, read_policy  # noqa: E402
-from dynaflow_drake.expert.ppo import CURVE_JSON, CURVE_PNG, preset, train  # noqa: E402
+from dynaflow_drake.expert.ppo import CURVE_JSON, CURVE_PNG, INIT_COUNT, network_factory, preset, template, train  # noqa: E402
+from dynaflow_drake.expert.train_state import TRAIN_STATE, load_state, params_from_policy, save_state  # noqa: E402
 from dynaflow_drake.robot.config import REPO_ROOT  # noqa: E402
 
 SEED = 3
+SHIPPED = REPO_ROOT / "models" / "expert" / "expert_policy.npz"
 
 
 @pytest.fixture(scope="module")
@@ -140,3 +143,61 @@ def test_cli_rejects_bad_train_arguments(tmp_path, capsys):
     assert main(["expert", "train", "--out", str(tmp_path), "--config", "huge"]) == 2
     assert "--config" in capsys.readouterr().err
     assert main(["expert", "train", "--out", str(tmp_path), "--config", "cpu-tiny", "--timesteps", "0"]) == 2
+    assert main(["expert", "train", "--out", str(tmp_path), "--config", "cpu-tiny", "--resume"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["expert", "train", "--out", str(tmp_path), "--config", "cpu", "--resume", "--init-from", str(SHIPPED)]) == 2
+    assert "--init-from" in capsys.readouterr().err
+
+
+def test_a_fine_tune_starts_from_the_policy_file_and_its_state_round_trips(cfg, tmp_path):
+    from brax.training.acme import running_statistics
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    from dynaflow_drake.expert.env import Go1GaitEnv
+
+    env, cpu = Go1GaitEnv(cfg), preset("cpu")
+    factory = network_factory(cpu)
+    w = read_policy(SHIPPED)
+    params = params_from_policy(template(env, factory, 0), w, INIT_COUNT, "shipped")
+    assert int(params[0].count.lo) == INIT_COUNT and float(params[0].std["privileged_state"][-1]) == 1.0
+    nets = factory(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+    policy = ppo_networks.make_inference_fn(nets)(params, deterministic=True)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (5, w.obs_mean.shape[0])) * w.obs_std + w.obs_mean
+    want, _ = policy({"state": obs, "privileged_state": jnp.zeros((5,) + env.observation_size["privileged_state"])}, jax.random.PRNGKey(0))
+    got = mlp_action({"kernels": w.kernels, "biases": w.biases, "obs_mean": w.obs_mean, "obs_std": w.obs_std}, obs, ACTIVATIONS["swish"])
+    np.testing.assert_allclose(got, want, atol=1e-6)
+
+    save_state(tmp_path / TRAIN_STATE, params, {"env_steps": 7})
+    back, progress = load_state(tmp_path / TRAIN_STATE, template(env, factory, 1))
+    assert progress == {"env_steps": 7}
+    for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(back)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    with pytest.raises(UserInputError, match="shipped: 4 policy layers, the network has 3"):
+        params_from_policy(template(env, network_factory(preset("cpu-tiny")), 0), w, INIT_COUNT, "shipped")
+    narrow = network_factory(dataclasses.replace(cpu, policy_hidden=(256, 256, 128)))
+    with pytest.raises(UserInputError, match=r"has shape \(512,\), the network needs \(256,\)"):
+        params_from_policy(template(env, narrow, 0), w, INIT_COUNT, "shipped")
+
+
+@pytest.mark.slow
+def test_a_run_resumes_where_it_stopped(trained, tmp_path, cfg):
+    out, summary, _ = trained
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    tiny = preset("cpu-tiny")
+    with pytest.raises(UserInputError, match="holds a training run; pass --resume"):
+        train(run, cfg, tiny, seed=SEED, log=lambda s: None)
+    with pytest.raises(UserInputError, match="other settings \\(seed\\)"):
+        train(run, cfg, tiny, seed=SEED + 1, resume=True, log=lambda s: None)
+    with pytest.raises(UserInputError, match="is complete"):
+        train(run, cfg, tiny, seed=SEED, resume=True, log=lambda s: None)
+    more = dataclasses.replace(tiny, num_timesteps=3 * summary["env_steps"])
+    resumed = train(run, cfg, more, seed=SEED, resume=True, log=lambda s: None)
+    assert resumed["env_steps"] > summary["env_steps"] and resumed["segments"] == 2 and resumed["wall_s"] > summary["wall_s"]
+    curve = json.loads((run / CURVE_JSON).read_text())["curve"]
+    assert [c["steps"] for c in curve][: tiny.num_evals] == [c["steps"] for c in json.loads((out / CURVE_JSON).read_text())["curve"]]
+    assert curve[-1]["steps"] == resumed["env_steps"] and len(curve) > tiny.num_evals
+    before, after = read_policy(out / "expert_policy.npz"), read_policy(run / "expert_policy.npz")
+    assert after.meta["training"]["env_steps"] == resumed["env_steps"] and not np.array_equal(before.kernels[0], after.kernels[0])
+    with pytest.raises(UserInputError, match="not found"):
+        train(tmp_path / "empty", cfg, tiny, seed=SEED, resume=True, log=lambda s: None)

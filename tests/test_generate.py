@@ -8,11 +8,12 @@ import pytest
 
 from dynaflow_drake import cli
 from dynaflow_drake.data.conditioning import GAITS
-from dynaflow_drake.data.dataset import MANIFEST, dataset_hash, load_dataset, read_manifest, write_manifest
+from dynaflow_drake.data.dataset import MANIFEST, Dataset, dataset_hash, load_dataset, read_manifest, write_manifest
 from dynaflow_drake.data.feasibility import one_step_errors, replay_report
 from dynaflow_drake.data import generate as generation
 from dynaflow_drake.data.generate import command_ranges, plan_trajectory
 from dynaflow_drake.data.generation_spec import PRESETS, GenerationSpec, make_spec, resolve_expert
+from dynaflow_drake.data.info import coverage
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.expert import get_expert
 from dynaflow_drake.physics.model import model_hash
@@ -231,12 +232,32 @@ def test_info_json_and_table(generated, capsys):
     assert 0.0 <= info["command_informative"]["fraction"] <= 1.0 and info["command_informative"]["horizon"] == 16
     cov = info["coverage"]
     assert cov["gait_switch_windows"] == 0.0 and cov["starts_at_rest"] == 0.0  # SPEC: one gait each, 0.2 s warm-up
+    assert all(r["with_switch"] in (0.0, None) or np.isnan(r["with_switch"]) for r in cov["gait_switch_windows_by_vx"])
     assert sum(g["steps"] for g in cov["per_gait"].values()) == pytest.approx(1.0)
     assert all(g["tilt_deg"]["p5"] <= g["tilt_deg"]["p95"] for g in cov["per_gait"].values())
     assert cli.main(["data", "info", str(generated), "--replay", "0"]) == 0
     table = capsys.readouterr().out
     assert "trajectories x 25 steps" in table and "fall rate" in table and "feasibility" not in table
     assert "command-informative windows" in table and "hold a gait switch" in table
+    assert "gait-switch windows per commanded v_x" in table and ">= 1.5" in table
+
+
+def test_info_counts_gait_switch_windows_per_commanded_speed_band(home):
+    """3 trajectories of 40 steps, H = 16 (24 windows each): v_x 1.8 with a switch at step 20 (windows 4..19 hold it),
+    v_x -1 without a switch, v_x 0.25 with a switch at step 10 (windows 0..9)."""
+    T, H = 40, 16
+    gait = np.zeros((3, T), np.int32)
+    gait[0, 20:], gait[2, 10:] = 1, 1
+    commands = np.zeros((3, T, 3), np.float32)
+    commands[:, :, 0] = np.array([1.8, -1.0, 0.25])[:, None]
+    ds = Dataset(np.repeat(np.asarray(home, np.float32)[None, None], 3, 0).repeat(T, 1), commands, gait, None, {})
+    cov = coverage(ds, H)
+    rows = {(r["lo"], r["hi"]): r for r in cov["gait_switch_windows_by_vx"]}
+    assert list(rows) == [(None, -0.5), (-0.5, 0.0), (0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, None)]
+    assert rows[(1.5, None)]["with_switch"] == pytest.approx(16 / 24) and rows[(1.5, None)]["windows"] == pytest.approx(1 / 3)
+    assert rows[(None, -0.5)]["with_switch"] == 0.0 and rows[(0.0, 0.5)]["with_switch"] == pytest.approx(10 / 24)
+    assert np.isnan(rows[(1.0, 1.5)]["with_switch"]) and rows[(1.0, 1.5)]["windows"] == 0.0
+    assert cov["gait_switch_windows"] == pytest.approx(26 / 72)
 
 
 def test_generate_cli_writes_and_reports(cfg, tmp_path, capsys, generated):

@@ -14,6 +14,7 @@ from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
 COMMAND_NAMES = ("v_x", "v_y", "omega_z")
+SPEED_BAND_EDGES = (-0.5, 0.0, 0.5, 1.0, 1.5)  # m/s: inner edges of the commanded-v_x bands of the gait-switch windows
 
 
 def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 16, smooth_seconds: float = 0.5,
@@ -62,7 +63,8 @@ def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 1
 
 def coverage(ds: Dataset, horizon: int) -> dict:
     """State coverage: per gait (of each step), percentiles of the body-frame v_x, |v_y|, |ω_z| and base tilt;
-    the fraction of H-step windows that contain a gait switch and of trajectories that start at rest."""
+    the fraction of H-step windows that contain a gait switch (all, and per band of the commanded v_x at the
+    window's first step) and of trajectories that start at rest."""
     v = body_velocity(ds.states.astype(np.float64))
     tilt = np.degrees(np.arccos(np.clip(S.base_up_z(ds.states.astype(np.float64)), -1.0, 1.0)))
     pct = lambda a: dict(zip(("p5", "p50", "p95"), map(float, np.percentile(a, [5, 50, 95]))))
@@ -77,7 +79,21 @@ def coverage(ds: Dataset, horizon: int) -> dict:
     windows = (in_window[:, horizon:horizon + n] - in_window[:, :n]) > 0 if n > 0 else np.zeros((0,), bool)
     at_rest = np.abs(ds.states[:, 0, S.BASE_LINVEL.start:]).max(axis=-1) < 1e-6
     return {"per_gait": per_gait, "gait_switch_windows": float(windows.mean()) if windows.size else float("nan"),
+            "gait_switch_windows_by_vx": switch_windows_by_speed(ds.commands[:, :max(n, 0), 0], windows),
             "trajectories_with_gait_switch": float(switch.any(axis=1).mean()), "starts_at_rest": float(at_rest.mean())}
+
+
+def switch_windows_by_speed(command_vx: np.ndarray, windows: np.ndarray) -> list[dict]:
+    """Per band of the commanded v_x (SPEED_BAND_EDGES; lo/hi None where open) of each window's first step: the share
+    of all windows in the band and the fraction of the band's windows that hold a gait switch."""
+    band = np.digitize(command_vx, SPEED_BAND_EDGES) if windows.size else np.zeros((0,), int)
+    edges = (None, *SPEED_BAND_EDGES, None)
+    rows = []
+    for b in range(len(edges) - 1):
+        m = band == b
+        rows.append({"lo": edges[b], "hi": edges[b + 1], "windows": float(m.mean()) if m.size else 0.0,
+                     "with_switch": float(windows[m].mean()) if m.any() else float("nan")})
+    return rows
 
 
 def format_info(info: dict, path: str) -> str:
@@ -103,6 +119,8 @@ def format_info(info: dict, path: str) -> str:
         f"H={ci['horizon']}): {100 * ci['fraction']:.1f} %",
         f"  coverage: {100 * cov['gait_switch_windows']:.1f} % of windows and {100 * cov['trajectories_with_gait_switch']:.1f} % "
         f"of trajectories hold a gait switch; {100 * cov['starts_at_rest']:.1f} % of trajectories start at rest",
+        "  gait-switch windows per commanded v_x at the window's start (m/s): "
+        + ", ".join(_band_text(r) for r in cov["gait_switch_windows_by_vx"]),
         f"  {'gait':<8}{'steps %':>8}   body v_x p5/p50/p95 (m/s)   |v_y| p95   |omega_z| p95   tilt p50/p95 (deg)",
     ]
     for g, c in cov["per_gait"].items():
@@ -121,3 +139,9 @@ def format_info(info: dict, path: str) -> str:
         ]
     lines.append(f"  verdict: {info['verdict']['text']}")
     return "\n".join(lines)
+
+
+def _band_text(row: dict) -> str:
+    name = f"< {row['hi']:g}" if row["lo"] is None else f">= {row['lo']:g}" if row["hi"] is None else f"[{row['lo']:g}, {row['hi']:g})"
+    share = "-" if np.isnan(row["with_switch"]) else f"{100 * row['with_switch']:.1f} %"
+    return f"{name} {share} (of {100 * row['windows']:.0f} % of windows)"

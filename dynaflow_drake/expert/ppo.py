@@ -150,11 +150,20 @@ def _epoch_steps(ppo: PPOConfig) -> int:
     return int(np.ceil(ppo.num_timesteps / (max(ppo.num_evals - 1, 1) * per_step))) * per_step
 
 
-def _template(env, network_factory, seed: int):
+def network_factory(ppo: PPOConfig):
+    """brax's PPO network factory for the config: policy on the observation, value on the privileged one."""
+    from brax.training.agents.ppo import networks as ppo_networks  # brax: the optional `expert` extra
+
+    return functools.partial(
+        ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=ppo.policy_hidden, value_hidden_layer_sizes=ppo.value_hidden,
+        activation=ACTIVATIONS[ppo.activation], policy_obs_key="state", value_obs_key="privileged_state")
+
+
+def template(env, factory, seed: int):
     """brax's (normalizer, policy, value) params at initialisation: the tree a state or policy file is read into."""
     from brax.training.acme import running_statistics, specs  # brax: the optional `expert` extra
 
-    nets = network_factory(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+    nets = factory(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
     shapes = {k: specs.Array(v, jnp.dtype("float32")) for k, v in env.observation_size.items()}
     k_policy, k_value = jax.random.split(jax.random.PRNGKey(seed))
     return running_statistics.init_state(shapes), nets.policy_network.init(k_policy), nets.value_network.init(k_value)
@@ -194,7 +203,6 @@ def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.Expe
           env_cfg=None, init_from=None, resume: bool = False, log=print) -> dict:
     """Train with brax PPO (from scratch, from the policy file init_from, or resuming the run in out); write the
     policy file, training curve and training state to out; return a summary dict."""
-    from brax.training.agents.ppo import networks as ppo_networks  # brax: the optional `expert` extra
     from brax.training.agents.ppo import train as ppo_train  # brax: the optional `expert` extra
 
     from dynaflow_drake.expert.env import EnvConfig, Go1GaitEnv, wrap_for_training  # brax: the optional `expert` extra
@@ -205,11 +213,9 @@ def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.Expe
     env_cfg = env_cfg or EnvConfig()
     out = Path(out)
     env = Go1GaitEnv(cfg, spec, env_cfg)
-    network_factory = functools.partial(
-        ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=ppo.policy_hidden, value_hidden_layer_sizes=ppo.value_hidden,
-        activation=ACTIVATIONS[ppo.activation], policy_obs_key="state", value_obs_key="privileged_state")
+    factory = network_factory(ppo)
     settings = _settings(ppo, env_cfg, spec, seed)
-    restore, progress, curve = _start(out, cfg, _template(env, network_factory, seed), settings, init_from, resume)
+    restore, progress, curve = _start(out, cfg, template(env, factory, seed), settings, init_from, resume)
     out.mkdir(parents=True, exist_ok=True)
     done, segment = progress["env_steps"], progress["segments"]
     base_meta = {
@@ -269,7 +275,7 @@ def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.Expe
             discounting=ppo.discounting, learning_rate=ppo.learning_rate, entropy_cost=ppo.entropy_cost,
             max_grad_norm=ppo.max_grad_norm, clipping_epsilon=ppo.clipping_epsilon, gae_lambda=ppo.gae_lambda,
             normalize_observations=True, num_evals=epochs + 1, num_eval_envs=ppo.num_eval_envs,
-            deterministic_eval=True, network_factory=network_factory, seed=seed + segment, restore_params=restore,
+            deterministic_eval=True, network_factory=factory, seed=seed + segment, restore_params=restore,
             progress_fn=on_progress, policy_params_fn=on_params)
     except _Budget:
         stopped_early = True

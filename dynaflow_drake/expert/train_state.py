@@ -1,7 +1,7 @@
 """What a resumable PPO run keeps between runs: brax's full params and the run's progress (no pickle).
 
-`train_state.npz` holds every array leaf of brax's (normalizer, policy, value) params under its tree path
-and `progress`, a JSON string (settings, env steps, wall and CPU time so far, segments run). A fine-tune
+`train_state.npz` holds every array leaf of brax's (normalizer, policy, value) params (arrays p<i>, in the
+order of `index`, the leaves' tree paths) and `progress`, a JSON string (settings, env steps, wall and CPU time so far, segments run). A fine-tune
 starts from a shipped policy file instead: its policy MLP and observation statistics, a fresh value network.
 """
 
@@ -45,9 +45,9 @@ def _fill(template, values: dict, source: str):
 
 def save_state(path: Path, params, progress: dict) -> None:
     """Write brax params (normalizer, policy, value) and the progress dict atomically."""
-    arrays = {f"p{i}": np.asarray(leaf) for i, (_, leaf) in enumerate(_leaves(params)) if hasattr(leaf, "shape")}
-    index = [key for key, leaf in _leaves(params) if hasattr(leaf, "shape")]
-    arrays["index"] = np.asarray(json.dumps(index))
+    leaves = [(key, leaf) for key, leaf in _leaves(params) if hasattr(leaf, "shape")]
+    arrays = {f"p{i}": np.asarray(leaf) for i, (_, leaf) in enumerate(leaves)}
+    arrays["index"] = np.asarray(json.dumps([key for key, _ in leaves]))
     arrays["progress"] = np.asarray(json.dumps(progress, sort_keys=True))
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -59,7 +59,8 @@ def load_state(path: Path, template) -> tuple[object, dict]:
     try:
         with np.load(path, allow_pickle=False) as z:
             index = json.loads(str(z["index"]))
-            values = {key: z[f"p{i}"] for i, key in enumerate(index)}
+            names = sorted((n for n in z.files if n[0] == "p" and n[1:].isdigit()), key=lambda n: int(n[1:]))
+            values = {key: z[name] for key, name in zip(index, names, strict=True)}  # arrays p<i> in the order of index
             progress = json.loads(str(z["progress"]))
     except (OSError, ValueError, KeyError) as e:
         raise UserInputError(f"{path}: not a readable training state ({e})") from None
