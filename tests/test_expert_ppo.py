@@ -16,6 +16,7 @@ pytest.importorskip("brax")
 
 from dynaflow_drake.cli import main  # noqa: E402
 from dynaflow_drake.errors import UserInputError  # noqa: E402
+from dynaflow_drake.expert.env import EnvConfig, RewardWeights  # noqa: E402
 from dynaflow_drake.expert.policy import ACTIVATIONS, load_expert, mlp_action, read_policy  # noqa: E402
 from dynaflow_drake.expert.ppo import CURVE_JSON, CURVE_PNG, INIT_COUNT, network_factory, preset, template, train  # noqa: E402
 from dynaflow_drake.expert.train_state import TRAIN_STATE, load_state, params_from_policy, save_state  # noqa: E402
@@ -147,6 +148,9 @@ def test_cli_rejects_bad_train_arguments(tmp_path, capsys):
     assert "--resume" in capsys.readouterr().err
     assert main(["expert", "train", "--out", str(tmp_path), "--config", "cpu", "--resume", "--init-from", str(SHIPPED)]) == 2
     assert "--init-from" in capsys.readouterr().err
+    for bad in ("nope=1", "contact_match=high"):
+        assert main(["expert", "train", "--out", str(tmp_path), "--config", "cpu-tiny", "--reward-weight", bad]) == 2
+        assert f"--reward-weight {bad}: expected" in capsys.readouterr().err
 
 
 def test_a_fine_tune_starts_from_the_policy_file_and_its_state_round_trips(cfg, tmp_path):
@@ -201,3 +205,9 @@ def test_a_run_resumes_where_it_stopped(trained, tmp_path, cfg):
     assert after.meta["training"]["env_steps"] == resumed["env_steps"] and not np.array_equal(before.kernels[0], after.kernels[0])
     with pytest.raises(UserInputError, match="not found"):
         train(tmp_path / "empty", cfg, tiny, seed=SEED, resume=True, log=lambda s: None)
+    # A new run from the resumed run's state (policy, value net, statistics), with another reward weight.
+    env_cfg = EnvConfig(weights=RewardWeights(contact_match=1.0))
+    train(tmp_path / "next", cfg, tiny, seed=SEED, env_cfg=env_cfg, init_from=run, log=lambda s: None)
+    meta = read_policy(tmp_path / "next" / "expert_policy.npz").meta
+    assert meta["init_from"]["env_steps"] == resumed["env_steps"] and meta["init_from"]["path"].endswith(TRAIN_STATE)
+    assert meta["env_config"]["weights"]["contact_match"] == 1.0

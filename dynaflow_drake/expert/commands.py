@@ -27,7 +27,10 @@ def register(subparsers, bench) -> None:
     train.add_argument("--timesteps", type=int, help="environment steps (default: the preset's)")
     train.add_argument("--max-minutes", type=float, help="wall-clock budget; training stops at the first evaluation past it")
     train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--init-from", type=Path, help="start from this policy file (a fine-tune; its value network starts fresh)")
+    train.add_argument("--init-from", type=Path, help="start from a policy file (a fresh value network) or a run's "
+                       "train_state.npz or folder (policy, value network and statistics): a fine-tune")
+    train.add_argument("--reward-weight", action="append", default=[], metavar="TERM=W",
+                       help="override one reward weight (docs/expert.md), e.g. contact_match=1.0; repeatable")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest evaluation")
     train.set_defaults(func=_train)
 
@@ -56,10 +59,29 @@ def _train(args) -> int:
         ppo = dataclasses.replace(ppo, max_minutes=args.max_minutes)
     if importlib.util.find_spec("brax") is None:
         raise UserInputError("expert train needs brax: pip install -e '.[expert]'")
-    summary = train(args.out, GO1, ppo, seed=args.seed, init_from=args.init_from, resume=args.resume,
+    from dynaflow_drake.expert.env import EnvConfig  # brax: checked above
+
+    env_cfg = EnvConfig(weights=reward_weights(args.reward_weight))
+    summary = train(args.out, GO1, ppo, seed=args.seed, env_cfg=env_cfg, init_from=args.init_from, resume=args.resume,
                     log=lambda s: print(s, flush=True))
     print(json.dumps(summary))
     return 0
+
+
+def reward_weights(overrides: list[str]):
+    """RewardWeights with TERM=W overrides; an unknown term or a bad number is a UserInputError."""
+    from dynaflow_drake.expert.env import RewardWeights  # brax: only for training
+
+    names, values = {f.name for f in dataclasses.fields(RewardWeights)}, {}
+    for item in overrides:
+        name, _, w = item.partition("=")
+        if name not in names:
+            raise UserInputError(f"--reward-weight {item}: expected TERM=W with TERM one of {sorted(names)}")
+        try:
+            values[name] = float(w)
+        except ValueError:
+            raise UserInputError(f"--reward-weight {item}: expected a number after '='") from None
+    return RewardWeights(**values)
 
 
 def _eval(args) -> int:

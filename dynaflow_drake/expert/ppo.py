@@ -180,23 +180,36 @@ def _start(out: Path, cfg: Go1Config, template, settings: dict, init_from, resum
         params, progress = load_state(state_path, template)
         diff = sorted(k for k, v in settings.items() if progress["settings"].get(k) != v)
         if diff:
-            raise UserInputError(f"--resume: {out} was trained with other settings ({', '.join(diff)}); pass the same --config and --seed")
+            raise UserInputError(f"--resume: {out} was trained with other settings ({', '.join(diff)}); pass the same --config, --seed and --reward-weight")
         return params, progress, json.loads((out / CURVE_JSON).read_text())["curve"]
     if state_path.exists():
         raise UserInputError(f"{out}: holds a training run; pass --resume to continue it, or pick a new --out")
-    params, source = None, None
-    if init_from is not None:
-        weights = read_policy(Path(init_from))
-        with warnings.catch_warnings():  # a fine-tune on changed model files is the point: only conventions must match
-            warnings.simplefilter("ignore")
-            check_conventions(weights.meta, cfg, str(init_from))
-        if weights.meta["spec"] != settings["spec"] or weights.meta.get("activation") != settings["ppo_config"]["activation"]:
-            raise UserInputError(f"--init-from {init_from}: its gaits, clock, command range or activation differ from the run's")
-        params = params_from_policy(template, weights, INIT_COUNT, str(init_from))
-        source = {"path": str(init_from), "model_hash": weights.meta.get("model_hash"),
-                  "env_steps": weights.meta.get("training", {}).get("env_steps")}
+    params, source = _init_params(init_from, cfg, template, settings) if init_from is not None else (None, None)
     progress = {"settings": settings, "init_from": source, "env_steps": 0, "wall_s": 0.0, "cpu_s": 0.0, "segments": 0}
     return params, progress, []
+
+
+def _init_params(init_from, cfg: Go1Config, template, settings: dict):
+    """(brax params, provenance) to start from: a run's training state (a train_state.npz or a run folder holding
+    one: policy, value net and statistics) or a policy file (a fresh value net). Gaits, clock and activation must match."""
+    path = Path(init_from)
+    state = path / TRAIN_STATE if path.is_dir() else path
+    if state.name == TRAIN_STATE and state.is_file():
+        params, progress = load_state(state, template)
+        spec, activation = progress["settings"]["spec"], progress["settings"]["ppo_config"]["activation"]
+        source = {"path": str(state), **{k: progress[k] for k in ("env_steps", "wall_s", "cpu_s", "init_from")}}
+    else:
+        weights = read_policy(path)
+        with warnings.catch_warnings():  # a fine-tune on changed model files is the point: only conventions must match
+            warnings.simplefilter("ignore")
+            check_conventions(weights.meta, cfg, str(path))
+        spec, activation = weights.meta["spec"], weights.meta.get("activation")
+        params = params_from_policy(template, weights, INIT_COUNT, str(path))
+        source = {"path": str(path), "model_hash": weights.meta.get("model_hash"),
+                  "env_steps": weights.meta.get("training", {}).get("env_steps")}
+    if spec != settings["spec"] or activation != settings["ppo_config"]["activation"]:
+        raise UserInputError(f"--init-from {init_from}: its gaits, clock, command range or activation differ from the run's")
+    return params, source
 
 
 def train(out: Path, cfg: Go1Config, ppo: PPOConfig, seed: int = 0, spec: O.ExpertSpec = O.ExpertSpec(),
