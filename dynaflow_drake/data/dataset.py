@@ -167,8 +167,17 @@ def load_dataset(path, cfg: Go1Config = GO1, check_model: bool = True) -> Datase
                              f"convert it first: dynaflow data convert {path} --out CONVERTED.npz --gait trot")
     meta = _parse_meta(arrays.pop("meta"), path)
     check_arrays(arrays, str(path))
-    check_meta(meta, str(path), cfg, check_model)
+    check_meta(meta, str(path), _state_only_robot(cfg, meta) if "actions" not in arrays else cfg, check_model)
     return Dataset(arrays["states"], arrays["commands"], arrays["gait"], arrays.get("actions"), meta)
+
+
+def _state_only_robot(cfg: Go1Config, meta: dict) -> Go1Config:
+    """cfg with the data's action scale: a file without actions (a retargeted clip) fits a robot of any action scale."""
+    scale = meta.get("conventions", {}).get("action_scale") if isinstance(meta.get("conventions"), dict) else None
+    try:
+        return cfg.with_action_scale(scale) if scale is not None else cfg
+    except UserInputError:
+        return cfg  # a malformed scale: check_meta names it
 
 
 def read_manifest(directory: Path) -> dict:

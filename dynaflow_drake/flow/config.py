@@ -17,6 +17,7 @@ from dynaflow_drake.flow.augment import PERTURBABLE
 from dynaflow_drake.flow.dit import DiTConfig
 from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.robot import state as S
+from dynaflow_drake.robot.config import ACTION_SCALES, GO1, Go1Config
 
 NETWORK_DTYPES = ("float32", "bfloat16")
 
@@ -48,6 +49,7 @@ class TrainConfig:
     gait_dropout: float = 0.0  # fraction of training windows whose gait one-hot is zeroed
     conditioning: str = "full"  # what the network reads of c: "full" or "proprioceptive" (no base linear velocity)
     mix_fraction: float = 0.0  # share of every batch drawn from the --mix dataset (e.g. recovery data)
+    action_scale: str = "default"  # the robot's action scale, a name of robot.config.ACTION_SCALES (recorded in the checkpoint)
     log_every: int = 50
     checkpoint_every: int = 1000
 
@@ -75,6 +77,8 @@ class TrainConfig:
         if not 0.0 <= self.gait_dropout < 1.0:
             raise UserInputError(f"gait_dropout: expected a fraction in [0, 1), got {self.gait_dropout}")
         network_columns(self.conditioning)
+        if self.action_scale not in ACTION_SCALES:
+            raise UserInputError(f"action_scale: expected one of {sorted(ACTION_SCALES)}, got {self.action_scale!r}")
         if self.conditioning == "proprioceptive" and self.command_error_input:
             raise UserInputError("command_error_input: needs the base linear velocity, which conditioning 'proprioceptive' "
                                  "leaves out; set one of them")
@@ -137,6 +141,10 @@ class TrainConfig:
         if base is None:
             raise UserInputError(f"{path}: preset: expected one of {sorted(presets)}")
         return cls.from_dict({**base, **d}, source=str(path))
+
+    def robot(self, base: Go1Config = GO1) -> Go1Config:
+        """The robot this run trains for: `base` with the config's action scale."""
+        return base.with_action_scale(self.action_scale)
 
     @property
     def mix_windows(self) -> int:

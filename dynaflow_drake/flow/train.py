@@ -193,7 +193,7 @@ def _put(tree, sharding):
 
 
 def _load_training_data(dataset_path: Path, config: TrainConfig):
-    ds = load_dataset(dataset_path)
+    ds = load_dataset(dataset_path, config.robot())
     if config.method == "sa" and ds.actions is None:
         raise UserInputError(f"{dataset_path}: method 'sa' needs actions, the dataset is state-only")
     train_idx, held_idx = split_by_trajectory(ds, config.held_out_fraction, config.seed)
@@ -237,7 +237,7 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
                                  f"{data_hash[:12]}, {(mix_hash or '-')[:12]} vs {meta['dataset_hash'][:12]}, "
                                  f"{(meta.get('mix_dataset_hash') or '-')[:12]})")
     normalizers = None if meta is None else (Standardizer.from_dict(meta["state_normalizer"]), Standardizer.from_dict(meta["cond_normalizer"]))
-    trainer = Trainer.create(config, arrays, normalizers=normalizers)
+    trainer = Trainer.create(config, arrays, robot=config.robot(), normalizers=normalizers)
     trainer.mix_hash = mix_hash
     if source is not None:
         trainer.warm_start(source)
