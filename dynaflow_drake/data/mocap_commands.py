@@ -106,6 +106,10 @@ def format_summary(s: dict, path: str) -> str:
              f"  contacts (clearance < {100 * con['clearance_threshold_m']:.0f} cm): duty "
              + ", ".join(f"{k} {v:.2f}" for k, v in con["duty_factor"].items())
              + f"; flight {100 * con['flight_fraction']:.0f} %; touchdowns {con['touchdown_sequence']}"]
+    if "gait" in s:
+        g = s["gait"]
+        lines.append(f"  up {s['up_s']:.2f} s; {g['strides_in_order']:.2f} strides in the order {g['reference_order']}; "
+                     f"{g['flight_phases']} flight phases")
     if s["sae"] is not None:
         sae = s["sae"]
         lines.append(f"  SAE under Φ: mean {sae['mean']:.3f}, median {sae['median']:.3f}, max {sae['max']:.3f} "

@@ -8,15 +8,30 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from dynaflow_drake.data.mocap_diagnostics import PLOT_DPI, series, summarize
+from dynaflow_drake.data.gait_order import cyclic_order, strides_in_order
+from dynaflow_drake.data.mocap_diagnostics import PLOT_DPI, series, summarize, touchdowns
 from dynaflow_drake.io import png_bytes, write_bytes_atomic
 from dynaflow_drake.robot.config import LEGS, Go1Config
+from dynaflow_drake.robot.state import failed
 
 
 def compare(cfg: Go1Config, trajectories: dict[str, np.ndarray]) -> tuple[dict, dict]:
-    """({label: summary}, {label: series}) of each (T, 37) state trajectory (no SAE)."""
+    """({label: summary}, {label: series}) of each (T, 37) state trajectory (no SAE). Each summary also holds
+    `up_s` (time before the first state that fails the tracking criteria; the whole span if none) and `gait`: the
+    first trajectory's cyclic touchdown order (the reference, e.g. the clip), the longest run of strides in that
+    order and the number of flight phases (frames with no foot in contact, counted as runs)."""
     ser = {label: series(cfg, np.asarray(x, dtype=np.float64)) for label, x in trajectories.items()}
-    return {label: summarize(s) for label, s in ser.items()}, ser
+    order = cyclic_order(touchdowns(next(iter(ser.values()))["contacts"])) if ser else None
+    out = {}
+    for label, x in trajectories.items():
+        s = ser[label]
+        down = np.nonzero(failed(np.asarray(x), cfg.fail_height_tracking, cfg.fail_min_up_z))[0]
+        flight = ~s["contacts"].any(axis=1)
+        out[label] = {**summarize(s), "up_s": float(s["time"][down[0]] if len(down) else s["time"][-1]),
+                      "gait": {"reference_order": " ".join(order) if order else None,
+                               "strides_in_order": strides_in_order(touchdowns(s["contacts"]), order),
+                               "flight_phases": int(np.sum(flight[1:] & ~flight[:-1]) + flight[0]) if len(flight) else 0}}
+    return out, ser
 
 
 def plot_comparison(ser: dict[str, dict], path, title: str = "") -> None:
