@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from dynaflow_drake.baselines.inverse_dynamics import MLP, IDConfig, InverseDynamics, features, init_params, save_inverse_dynamics
 from dynaflow_drake.baselines.stepper import OneStep
+from dynaflow_drake.data.action_scale import rescale_actions
 from dynaflow_drake.data.dataset import dataset_hash, load_dataset
 from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
@@ -48,8 +49,10 @@ def dataset_robot(ds, where: str) -> Go1Config:
     return robot
 
 
-def train_inverse_dynamics(dataset_path: Path, config: IDConfig, out: Path, progress: bool = True) -> dict:
-    """Train, measure the held-out error, save the checkpoint into `out`; returns the manifest's `held_out` block."""
+def train_inverse_dynamics(dataset_path: Path, config: IDConfig, out: Path, progress: bool = True, action_scale: str | None = None) -> dict:
+    """Train, measure the held-out error, save the checkpoint into `out`; returns the manifest's `held_out` block.
+    `action_scale`: a name of ACTION_SCALES to re-express the data's actions in first (the model is then for that
+    scale, e.g. beside flow checkpoints trained with it)."""
     out = Path(out)
     if (out / MANIFEST).exists():
         raise UserInputError(f"{out}: already holds a checkpoint; choose another --out")
@@ -57,6 +60,8 @@ def train_inverse_dynamics(dataset_path: Path, config: IDConfig, out: Path, prog
     if ds.actions is None:
         raise UserInputError(f"{dataset_path}: the inverse-dynamics model needs actions; this dataset is state-only")
     robot = dataset_robot(ds, str(dataset_path))
+    if action_scale is not None:
+        ds, robot = rescale_actions(ds, robot, action_scale, str(dataset_path))
     train_idx, held_idx = split_by_trajectory(ds, config.held_out_fraction, config.seed, cfg=robot)
     if held_idx.size == 0:
         raise UserInputError(f"{dataset_path}: held_out_fraction {config.held_out_fraction} holds out no trajectory "
