@@ -43,11 +43,22 @@ def _plant_state(built) -> np.ndarray:
 
 def test_gallop_scenario_loads_and_validates():
     s = sc.load_scenario(GALLOP)
-    assert isinstance(s.robot, sc.MujocoGo1) and s.robot.initial_state == sc.InitialState("data/gallop.npz", 0, 0)
+    assert isinstance(s.robot, sc.MujocoGo1) and s.robot.initial_state == sc.InitialState("runs/gallop_mocap/gallop.npz", 0, 0)
+    assert s.robot.action_scale == "gallop"  # the clip's joint targets are reachable with |u| <= 1
     assert isinstance(s.controller, sc.DynaFlow) and s.controller.planner.checkpoint == "runs/gallop_mocap/dynaflow"
     assert [(c.gait, c.velocity) for c in s.commands] == [("gallop", [3.37, 0.0, 0.0])]
-    assert round(s.duration / 0.02) == 128  # one logged state per frame of the clip
+    assert s.duration >= 5.0  # the closed loop is held past the clip's 2.54 s
     assert build_diagram(s, structure_only=True).diagram.GetSystems()  # a picture needs neither data nor weights
+
+
+def test_gallop_scenario_names_the_command_that_makes_its_inputs(tmp_path, capsys):
+    from dynaflow_drake.cli import main
+
+    assert main(["run", str(GALLOP), "--out", str(tmp_path / "run"),
+                 "--set", f"robot.initial_state.dataset={tmp_path / 'missing.npz'}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "missing.npz" in err and "dynaflow mocap demo" in err and "\n" not in err
+    assert not (tmp_path / "run").exists()
 
 
 def test_initial_state_is_the_datasets_state_lifted(tmp_path, home, cfg):

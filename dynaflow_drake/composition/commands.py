@@ -63,7 +63,8 @@ def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
             checkpoint = sc.resolve_path(scenario.controller.planner.checkpoint, CHECKPOINT_KEY, "DynaFlow checkpoint")
             _check_checkpoint(checkpoint)
     except UserInputError as e:
-        raise UserInputError(f"{scenario_path}: {e}") from None
+        made_by = f" (its inputs are made by: {scenario.inputs_made_by})" if scenario.inputs_made_by else ""
+        raise UserInputError(f"{scenario_path}: {e}{made_by}") from None
     return scenario
 
 

@@ -56,6 +56,7 @@ class MujocoGo1:
     keyframe: str = "home"
     initial_state: typing.Optional[InitialState] = None
     observation: Observation = dc.field(default_factory=Observation)
+    action_scale: str = "default"  # a name of robot.config.ACTION_SCALES; must be the planner checkpoint's
 
 
 @dc.dataclass
@@ -72,6 +73,7 @@ class DrakeGo1:
     keyframe: str = "home"
     initial_state: typing.Optional[InitialState] = None
     observation: Observation = dc.field(default_factory=Observation)
+    action_scale: str = "default"  # a name of robot.config.ACTION_SCALES; must be the planner checkpoint's
     time_step: float = 0.001
     contact_model: str = "point"
     discrete_contact_approximation: str = "sap"
@@ -370,6 +372,7 @@ class Scenario:
     """One run: the robot, the controller and what it is commanded, disturbances, and outputs."""
 
     description: str = ""
+    inputs_made_by: str = ""  # the command that makes the files the scenario reads, named when one is missing
     random_seed: int = 0
     duration: float = 5.0
     target_realtime_rate: float = 0.0
@@ -495,7 +498,10 @@ def robot_config(scenario: Scenario) -> Go1Config:
     robot = scenario.robot
     if isinstance(robot, (MujocoGo1, DrakeGo1)):
         model = resolve_path(robot.model, "robot.model", "MJCF model file")
-        return dc.replace(GO1, model_path=str(model), keyframe=robot.keyframe)
+        try:
+            return dc.replace(GO1, model_path=str(model), keyframe=robot.keyframe).with_action_scale(robot.action_scale)
+        except UserInputError as e:
+            raise UserInputError(f"robot.{e}") from None
     return GO1
 
 
