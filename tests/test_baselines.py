@@ -1,5 +1,6 @@
 """The inverse-dynamics model and the Guidance, Projection and Tracker baselines on a tiny dataset and a tiny Vanilla model."""
 
+import dataclasses
 import json
 
 import jax
@@ -11,7 +12,7 @@ from scipy.optimize import linprog
 from dynaflow_drake import cli
 from dynaflow_drake.baselines.guidance import sae_objective
 from dynaflow_drake.baselines.id_train import train_inverse_dynamics, transitions
-from dynaflow_drake.baselines.inverse_dynamics import IDConfig, load_inverse_dynamics
+from dynaflow_drake.baselines.inverse_dynamics import IDConfig, check_same_robot, load_inverse_dynamics
 from dynaflow_drake.baselines.projection import MATCHED, project_plan, project_transition, vertex_actions
 from dynaflow_drake.baselines.stepper import OneStep
 from dynaflow_drake.data.dataset import Dataset, dataset_hash, save_dataset
@@ -91,6 +92,16 @@ def test_train_id_refuses_state_only_data_in_one_line(random_action_dataset, tmp
     assert cli.main(["train-id", "--dataset", str(state_only), "--out", str(tmp_path / "id")]) == 2
     err = capsys.readouterr().err
     assert "needs actions" in err and len(err.strip().splitlines()) == 1
+
+
+def test_an_id_model_trained_in_another_action_scale_is_for_that_scale(random_action_dataset, tmp_path, cfg):
+    gallop = cfg.with_action_scale("gallop")
+    train_inverse_dynamics(random_action_dataset[0], dataclasses.replace(TINY_ID, steps=2), tmp_path / "id", progress=False,
+                           action_scale="gallop")
+    model = load_inverse_dynamics(tmp_path / "id")
+    check_same_robot(model, gallop, "here")  # beside gallop-scale flow checkpoints, and refused beside default ones
+    with pytest.raises(UserInputError, match="action_scale"):
+        check_same_robot(model, cfg, "here")
 
 
 @pytest.mark.parametrize("kind, has_actions", [("vanilla", False), ("projection", False), ("tracker", True),
