@@ -24,6 +24,7 @@ def register(subparsers, bench) -> None:
     add_info_arguments(actions.add_parser("info", help="SAE under Φ, foot penetration, pitch oscillation and contact sequence of a dataset"))
     add_compare_arguments(actions.add_parser("compare", help="penetration, pitch and contacts of several datasets side by side, one PNG"))
     add_replay_arguments(actions.add_parser("replay", help="self-contained meshcat HTML replay of a dataset trajectory"))
+    add_demo_arguments(actions.add_parser("demo", help="the paper's gallop in one command: retarget, train, chain, closed loop, compare"))
 
 
 def add_retarget_arguments(p) -> None:
@@ -160,4 +161,35 @@ def run_replay(args) -> int:
         raise UserInputError(f"--trajectory: expected an index in [0, {ds.n_trajectories}), got {args.trajectory}")
     write_replay(GO1, ds.states[args.trajectory], args.out, ds.meta["control_dt"])
     print(f"wrote {args.out} ({ds.n_steps} frames)")
+    return 0
+
+
+def add_demo_arguments(p) -> None:
+    p.add_argument("markers", type=Path, help="the dog marker file, e.g. mocap/dog_run01_joint_pos.txt (motion_imitation, retarget_motion/data)")
+    p.add_argument("--out", type=Path, required=True, help="output folder (rerun the same command to continue a stopped run)")
+    p.add_argument("--config", default="gallop", help="training preset or YAML file (default gallop)")
+    p.add_argument("--steps", type=int, help="overrides the config's training steps")
+    p.add_argument("--end", type=int, default=154, help="marker frame after the clip's last (default 154: 128 states, 2.54 s)")
+    p.add_argument("--seconds", type=float, default=10.0, help="closed-loop duration (default 10 s)")
+    p.add_argument("--max-minutes", type=float, help="stop training (with a checkpoint) after this much wall time")
+    p.add_argument("--cpu-devices", type=int, metavar="N", help="train on N CPU devices (as dynaflow train)")
+    p.add_argument("--checkpoint", type=Path, help="skip training: chain and closed loop with this DynaFlow checkpoint")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=run_demo)
+
+
+def run_demo(args) -> int:
+    from dynaflow_drake.jax_setup import use_cpu_devices  # JAX: only for this command
+
+    if args.cpu_devices is not None:
+        use_cpu_devices(args.cpu_devices)  # before any JAX computation starts the backend
+    from dynaflow_drake.benchmark.mocap_demo import check_demo, demo, format_demo  # pydrake, JAX: only for this command
+
+    check_demo(args.markers, args.out, args.config, args.steps, args.end, args.seconds, args.checkpoint)
+    result = demo(args.markers, args.out, args.config, args.steps, args.end, args.seconds, args.max_minutes, args.checkpoint,
+                  progress=not args.no_progress)
+    if not result:
+        print(f"training stopped at --max-minutes; rerun the same command to continue ({args.out / 'dynaflow'})")
+        return 0
+    print(format_demo(result, args.out))
     return 0
