@@ -13,19 +13,35 @@ import dataclasses as dc
 import math
 import typing
 from pathlib import Path
+from typing import Annotated
 
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_data, yaml_load_typed
 
 from dynaflow_drake import yaml_input
-from dynaflow_drake.config_schema import DRAKE, check, describe, fail, hints, strip_optional, union_options
+from dynaflow_drake.config_schema import (DRAKE, NON_NEGATIVE, POSITIVE, PROBABILITY, SEED, Components, Range, check,
+                                          describe, fail, hints, quote, strip_optional, union_options, violation)
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.hardware.config import Go1Hardware  # the `!Go1Hardware` robot is the hardware station's config
 from dynaflow_drake.robot import state as S
-from dynaflow_drake.robot.config import GO1, REPO_ROOT, Go1Config
+from dynaflow_drake.robot.config import COMMAND_ENVELOPE, GO1, REPO_ROOT, Go1Config
 
 FAILURE_CRITERIA = ("tracking", "push")  # -> Go1Config.fail_height_tracking / fail_height_push
+
+# Value rules of the fields below (config_schema): finite always, and within what a Go1 can mean.
+SECONDS = Range(0.0, 3600.0, "s")  # times within a run (an hour at most)
+TICKS = Range(0, 1000)  # control ticks of delay (20 s)
+ANGLE = Range(-360.0, 360.0, "deg")
+FACTOR = Range(0.0, 10.0)  # motor strength and torque-limit factors
+PUSH_N = Range(0.0, 1000.0, "N")  # a 1000 N push for 0.1 s gives the 12 kg trunk 8 m/s
+NOISE = {"joint_position": Range(0.0, math.pi, "rad"), "joint_velocity": Range(0.0, 50.0, "rad/s"),
+         "gyro": Range(0.0, 50.0, "rad/s"), "orientation": Range(0.0, math.pi, "rad"),
+         "base_velocity": Range(0.0, 10.0, "m/s")}  # per sensor noise channel: stds and |bias|
+BIAS = {ch: Range(-r.hi, r.hi, r.unit) for ch, r in NOISE.items()}
+VELOCITY_COMMAND = Components(tuple((name, Range(lo, hi, unit)) for name, (lo, hi), unit in
+                                    zip(("v_x", "v_y", "omega_z"), COMMAND_ENVELOPE, ("m/s", "m/s", "rad/s"))),
+                              "the Go1's command envelope, robot.config.COMMAND_ENVELOPE")
 
 
 @dc.dataclass
@@ -33,8 +49,8 @@ class Observation:
     """What `state_estimated` is in simulation: the true state `latency_ticks` control ticks ago, plus
     zero-mean Gaussian noise with a standard deviation per state group (keys of robot.state.GROUPS)."""
 
-    latency_ticks: int = 0
-    noise_std: typing.Dict[str, float] = dc.field(default_factory=dict)
+    latency_ticks: Annotated[int, TICKS] = 0
+    noise_std: typing.Dict[str, Annotated[float, Range(0.0, 10.0)]] = dc.field(default_factory=dict)
 
 
 @dc.dataclass
@@ -43,8 +59,8 @@ class InitialState:
     below the floor (data.start_state)."""
 
     dataset: str = ""
-    trajectory: int = 0
-    step: int = 0
+    trajectory: Annotated[int, NON_NEGATIVE] = 0
+    step: Annotated[int, NON_NEGATIVE] = 0
 
 
 @dc.dataclass
@@ -91,8 +107,8 @@ class PlannerConfig:
     """Where the trained DynaFlow planner comes from (see flow.planner.load_planner)."""
 
     checkpoint: str = "models/checkpoints/dynaflow_go1"
-    flow_steps: int = 1
-    fixed_noise_seed: typing.Optional[int] = None
+    flow_steps: Annotated[int, Range(1, 64)] = 1
+    fixed_noise_seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -103,10 +119,10 @@ class DynaFlow:
     NaN/inf, or whose wall-clock planning time exceeds `max_latency_ms` (if set), is discarded."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
-    actions_per_plan: int = 5
-    replan_period: typing.Optional[float] = None
-    latency_ticks: int = 0
-    max_latency_ms: typing.Optional[float] = None
+    actions_per_plan: Annotated[int, Range(1)] = 5
+    replan_period: typing.Optional[Annotated[float, Range(0.0, 60.0, "s", open="lo")]] = None
+    latency_ticks: Annotated[int, NON_NEGATIVE] = 0
+    max_latency_ms: typing.Optional[Annotated[float, POSITIVE]] = None
 
 
 @dc.dataclass
@@ -116,8 +132,8 @@ class OpenLoopChain:
     played with no replanning."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
-    num_actions: int = 450
-    actions_per_segment: typing.Optional[int] = None
+    num_actions: Annotated[int, Range(1, 180_000)] = 450  # an hour of control ticks
+    actions_per_segment: typing.Optional[Annotated[int, Range(1)]] = None
 
 
 @dc.dataclass
@@ -130,10 +146,10 @@ class CommandSegment:
     """From `start_time` on: gait name and velocity command (v_x, v_y, omega_z) in the base frame; the
     velocity ramps linearly from the previous segment's (zero before the first) over `ramp_time` s."""
 
-    start_time: float = 0.0
+    start_time: Annotated[float, SECONDS] = 0.0
     gait: str = "trot"
-    velocity: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    ramp_time: float = 0.0
+    velocity: Annotated[typing.List[float], VELOCITY_COMMAND] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    ramp_time: Annotated[float, SECONDS] = 0.0
 
 
 @dc.dataclass
@@ -141,10 +157,10 @@ class Push:
     """A horizontal force of `magnitude` N on the trunk CoM, direction in the world xy plane (0 deg = +x,
     90 deg = +y), applied on the control ticks in [start_time, start_time + duration)."""
 
-    start_time: float = 1.0
-    duration: float = 0.1
-    magnitude: float = 50.0
-    direction_deg: float = 90.0
+    start_time: Annotated[float, SECONDS] = 1.0
+    duration: Annotated[float, Range(0.0, 3600.0, "s", open="lo")] = 0.1
+    magnitude: Annotated[float, PUSH_N] = 50.0
+    direction_deg: Annotated[float, ANGLE] = 90.0
 
 
 @dc.dataclass
@@ -152,11 +168,11 @@ class RandomPush:
     """A Push whose values are drawn uniformly from [min, max] ranges. `seed` None: derived from the
     scenario's random_seed and the entry's index, so a trial is reproducible from random_seed alone."""
 
-    magnitude: typing.List[float] = dc.field(default_factory=lambda: [0.0, 50.0])
-    direction_deg: typing.List[float] = dc.field(default_factory=lambda: [0.0, 360.0])
-    start_time: typing.List[float] = dc.field(default_factory=lambda: [1.0, 2.0])
-    duration: typing.List[float] = dc.field(default_factory=lambda: [0.1, 0.1])
-    seed: typing.Optional[int] = None
+    magnitude: typing.List[Annotated[float, PUSH_N]] = dc.field(default_factory=lambda: [0.0, 50.0])
+    direction_deg: typing.List[Annotated[float, ANGLE]] = dc.field(default_factory=lambda: [0.0, 360.0])
+    start_time: typing.List[Annotated[float, SECONDS]] = dc.field(default_factory=lambda: [1.0, 2.0])
+    duration: typing.List[Annotated[float, SECONDS]] = dc.field(default_factory=lambda: [0.1, 0.1])
+    seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -167,17 +183,17 @@ class SensorNoise:
     applied to the base quaternion), base linear velocity (m/s). A bias list: one value for all components, or
     one per component (12 joints, 3 axes); empty: 0."""
 
-    scale: float = 1.0
-    joint_position_std: float = 0.0
-    joint_velocity_std: float = 0.0
-    gyro_std: float = 0.0
-    orientation_std: float = 0.0
-    base_velocity_std: float = 0.0
-    joint_position_bias: typing.List[float] = dc.field(default_factory=list)
-    joint_velocity_bias: typing.List[float] = dc.field(default_factory=list)
-    gyro_bias: typing.List[float] = dc.field(default_factory=list)
-    orientation_bias: typing.List[float] = dc.field(default_factory=list)
-    base_velocity_bias: typing.List[float] = dc.field(default_factory=list)
+    scale: Annotated[float, Range(0.0, 100.0)] = 1.0
+    joint_position_std: Annotated[float, NOISE["joint_position"]] = 0.0
+    joint_velocity_std: Annotated[float, NOISE["joint_velocity"]] = 0.0
+    gyro_std: Annotated[float, NOISE["gyro"]] = 0.0
+    orientation_std: Annotated[float, NOISE["orientation"]] = 0.0
+    base_velocity_std: Annotated[float, NOISE["base_velocity"]] = 0.0
+    joint_position_bias: typing.List[Annotated[float, BIAS["joint_position"]]] = dc.field(default_factory=list)
+    joint_velocity_bias: typing.List[Annotated[float, BIAS["joint_velocity"]]] = dc.field(default_factory=list)
+    gyro_bias: typing.List[Annotated[float, BIAS["gyro"]]] = dc.field(default_factory=list)
+    orientation_bias: typing.List[Annotated[float, BIAS["orientation"]]] = dc.field(default_factory=list)
+    base_velocity_bias: typing.List[Annotated[float, BIAS["base_velocity"]]] = dc.field(default_factory=list)
 
 
 @dc.dataclass
@@ -185,18 +201,18 @@ class RandomSensorNoise:
     """A SensorNoise drawn once per run: each std uniformly from its [min, max] range, each bias component
     uniformly from [-max, max] of its `*_bias` value. `seed` as in RandomPush."""
 
-    scale: float = 1.0
-    joint_position_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    joint_velocity_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    gyro_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    orientation_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    base_velocity_std: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    joint_position_bias: float = 0.0
-    joint_velocity_bias: float = 0.0
-    gyro_bias: float = 0.0
-    orientation_bias: float = 0.0
-    base_velocity_bias: float = 0.0
-    seed: typing.Optional[int] = None
+    scale: Annotated[float, Range(0.0, 100.0)] = 1.0
+    joint_position_std: typing.List[Annotated[float, NOISE["joint_position"]]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    joint_velocity_std: typing.List[Annotated[float, NOISE["joint_velocity"]]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    gyro_std: typing.List[Annotated[float, NOISE["gyro"]]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    orientation_std: typing.List[Annotated[float, NOISE["orientation"]]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    base_velocity_std: typing.List[Annotated[float, NOISE["base_velocity"]]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    joint_position_bias: Annotated[float, NOISE["joint_position"]] = 0.0
+    joint_velocity_bias: Annotated[float, NOISE["joint_velocity"]] = 0.0
+    gyro_bias: Annotated[float, NOISE["gyro"]] = 0.0
+    orientation_bias: Annotated[float, NOISE["orientation"]] = 0.0
+    base_velocity_bias: Annotated[float, NOISE["base_velocity"]] = 0.0
+    seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -208,11 +224,11 @@ class Latency:
     and a late action overwrites newer ones (the last command received stays applied, as in the Go1 emulator,
     hardware/emulator.py); 0 before the first arrives."""
 
-    observation_ticks: int = 0
-    actuation_ticks: int = 0
-    drop_probability: float = 0.0
-    late_probability: float = 0.0
-    late_ticks: int = 1
+    observation_ticks: Annotated[int, TICKS] = 0
+    actuation_ticks: Annotated[int, TICKS] = 0
+    drop_probability: Annotated[float, PROBABILITY] = 0.0
+    late_probability: Annotated[float, PROBABILITY] = 0.0
+    late_ticks: Annotated[int, Range(1, TICKS.hi)] = 1
 
 
 @dc.dataclass
@@ -220,12 +236,12 @@ class RandomLatency:
     """A Latency drawn once per run: tick counts uniformly from integer [min, max] ranges (both included),
     probabilities uniformly from [min, max]. `seed` as in RandomPush."""
 
-    observation_ticks: typing.List[int] = dc.field(default_factory=lambda: [0, 0])
-    actuation_ticks: typing.List[int] = dc.field(default_factory=lambda: [0, 0])
-    drop_probability: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    late_probability: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    late_ticks: typing.List[int] = dc.field(default_factory=lambda: [1, 1])
-    seed: typing.Optional[int] = None
+    observation_ticks: typing.List[Annotated[int, TICKS]] = dc.field(default_factory=lambda: [0, 0])
+    actuation_ticks: typing.List[Annotated[int, TICKS]] = dc.field(default_factory=lambda: [0, 0])
+    drop_probability: typing.List[Annotated[float, PROBABILITY]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    late_probability: typing.List[Annotated[float, PROBABILITY]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    late_ticks: typing.List[Annotated[int, Range(1, TICKS.hi)]] = dc.field(default_factory=lambda: [1, 1])
+    seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -234,17 +250,17 @@ class MotorStrength:
     joints or 12 in joint order FR, FL, RR, RL x hip, thigh, calf): tau = clip(strength (PD torque),
     +-torque_limit x the model's limit)."""
 
-    strength: typing.List[float] = dc.field(default_factory=lambda: [1.0])
-    torque_limit: typing.List[float] = dc.field(default_factory=lambda: [1.0])
+    strength: typing.List[Annotated[float, FACTOR]] = dc.field(default_factory=lambda: [1.0])
+    torque_limit: typing.List[Annotated[float, FACTOR]] = dc.field(default_factory=lambda: [1.0])
 
 
 @dc.dataclass
 class RandomMotorStrength:
     """A MotorStrength drawn once per run, each joint's factors uniformly from the [min, max] ranges."""
 
-    strength: typing.List[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    torque_limit: typing.List[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    seed: typing.Optional[int] = None
+    strength: typing.List[Annotated[float, FACTOR]] = dc.field(default_factory=lambda: [1.0, 1.0])
+    torque_limit: typing.List[Annotated[float, FACTOR]] = dc.field(default_factory=lambda: [1.0, 1.0])
+    seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -253,17 +269,17 @@ class Payload:
     `com_offset` (m, trunk frame); the trunk's inertia gains the point mass's. mass 0: the centre of mass
     moves and the inertia stays."""
 
-    mass: float = 0.0
-    com_offset: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    mass: Annotated[float, Range(0.0, 50.0, "kg")] = 0.0
+    com_offset: typing.List[Annotated[float, Range(-1.0, 1.0, "m")]] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
 
 
 @dc.dataclass
 class RandomPayload:
     """A Payload drawn once per run: mass uniformly from [min, max], each com_offset axis from [-max, max]."""
 
-    mass: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    com_offset: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    seed: typing.Optional[int] = None
+    mass: typing.List[Annotated[float, Range(0.0, 50.0, "kg")]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    com_offset: typing.List[Annotated[float, Range(-1.0, 1.0, "m")]] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -272,19 +288,19 @@ class Ground:
     `slope_deg` going down towards `slope_direction_deg` (world xy plane, 0 = +x), simulated as gravity
     tilted by that angle: the state stays relative to the ground plane."""
 
-    friction: typing.Optional[float] = None
-    slope_deg: float = 0.0
-    slope_direction_deg: float = 0.0
+    friction: typing.Optional[Annotated[float, Range(0.0, 10.0, open="lo")]] = None
+    slope_deg: Annotated[float, Range(0.0, 45.0, "deg")] = 0.0
+    slope_direction_deg: Annotated[float, ANGLE] = 0.0
 
 
 @dc.dataclass
 class RandomGround:
     """A Ground drawn once per run, each value uniformly from its [min, max] range (friction []: the model's)."""
 
-    friction: typing.List[float] = dc.field(default_factory=list)
-    slope_deg: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0])
-    slope_direction_deg: typing.List[float] = dc.field(default_factory=lambda: [0.0, 360.0])
-    seed: typing.Optional[int] = None
+    friction: typing.List[Annotated[float, Range(0.0, 10.0, open="lo")]] = dc.field(default_factory=list)
+    slope_deg: typing.List[Annotated[float, Range(0.0, 45.0, "deg")]] = dc.field(default_factory=lambda: [0.0, 0.0])
+    slope_direction_deg: typing.List[Annotated[float, ANGLE]] = dc.field(default_factory=lambda: [0.0, 360.0])
+    seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 Disturbance = typing.Union[Push, RandomPush, SensorNoise, RandomSensorNoise, Latency, RandomLatency, MotorStrength,
@@ -301,8 +317,8 @@ PLANNER_INPUT_KINDS = ("sensor_noise",)  # act on the planner's input: !DynaFlow
 class Corridor:
     """A straight corridor from the start pose along the initial heading, checked in summary.json."""
 
-    length: float = 4.0
-    width: float = 1.0
+    length: Annotated[float, Range(0.0, 1000.0, "m", open="lo")] = 4.0
+    width: Annotated[float, Range(0.0, 1000.0, "m", open="lo")] = 1.0
 
 
 @dc.dataclass
@@ -311,9 +327,9 @@ class Visualization:
     The live server (`dynaflow run --meshcat`) binds `host` (localhost unless you ask otherwise)."""
 
     replay_html: bool = True
-    publish_period: typing.Optional[float] = None
+    publish_period: typing.Optional[Annotated[float, Range(0.0, 3600.0, "s", open="lo")]] = None
     host: str = "localhost"
-    port: typing.Optional[int] = None
+    port: typing.Optional[Annotated[int, Range(1, 65535)]] = None
 
 
 @dc.dataclass
@@ -321,9 +337,9 @@ class Scenario:
     """One run: the robot, the controller and what it is commanded, disturbances, and outputs."""
 
     description: str = ""
-    random_seed: int = 0
-    duration: float = 5.0
-    target_realtime_rate: float = 0.0
+    random_seed: Annotated[int, SEED] = 0
+    duration: Annotated[float, Range(0.0, 3600.0, "s", open="lo")] = 5.0
+    target_realtime_rate: Annotated[float, Range(0.0, 100.0)] = 0.0  # 0: as fast as possible
     failure: str = "tracking"
     stop_on_failure: bool = True
     robot: typing.Union[MujocoGo1, Go1Hardware, DrakeGo1] = dc.field(default_factory=MujocoGo1)
@@ -367,7 +383,7 @@ def load_scenario(path: str | Path | None = None, *, scenario_text: str | None =
     if scenario_text is not None:
         scenario = _load_layer(scenario_text, "--scenario-text", scenario, require_content=False)
     for item in overrides:
-        scenario = _load_layer(override_yaml(item, scenario), f"--set {item}", scenario, require_content=False)
+        scenario = _load_layer(override_yaml(item, scenario), f"--set {quote(item)}", scenario, require_content=False)
     validate(scenario, str(path) if path is not None else "scenario")
     return scenario
 
@@ -381,14 +397,14 @@ def override_yaml(item: str, scenario: Scenario) -> str:
     """YAML text for one `key.path=value` override; variant fields on the path keep their current tag."""
     key, sep, value = item.partition("=")
     if not sep or not key.strip():
-        raise UserInputError(f"--set {item}: expected key.path=value")
+        raise UserInputError(f"--set {quote(item)}: expected key.path=value")
     parts = key.strip().split(".")
     lines, obj, schema = [], scenario, Scenario
     for depth, name in enumerate(parts):
         fields = {f.name: f for f in dc.fields(schema)} if dc.is_dataclass(schema) else {}
         if name not in fields:
             prefix = ".".join(parts[:depth]) or "scenario"
-            raise UserInputError(f"--set {item}: {prefix} has no field {name!r} (expected one of {sorted(fields)})")
+            raise UserInputError(f"--set {quote(item)}: {prefix} has no field {quote(repr(name))} (expected one of {sorted(fields)})")
         ftype = hints(schema)[name]
         obj = getattr(obj, name)
         last = depth == len(parts) - 1
@@ -398,7 +414,7 @@ def override_yaml(item: str, scenario: Scenario) -> str:
         if obj is None and dc.is_dataclass(schema):  # an unset optional section, e.g. corridor
             obj = schema()
         if not last and not dc.is_dataclass(schema):
-            raise UserInputError(f"--set {item}: {'.'.join(parts[:depth + 1])} is not a mapping of fields")
+            raise UserInputError(f"--set {quote(item)}: {quote('.'.join(parts[:depth + 1]))} is not a mapping of fields")
     return "\n".join(lines) + "\n"
 
 
@@ -450,25 +466,29 @@ def robot_config(scenario: Scenario) -> Go1Config:
     return GO1
 
 
-def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1) -> None:
-    """Check values and cross-field rules; raise UserInputError with the offending key."""
+def _needs(source: str):
+    """need(cond, key, expected, got): raise the one-line UserInputError of a failed check."""
     def need(cond: bool, key: str, expected: str, got) -> None:
         if not cond:
-            raise UserInputError(f"{source}: {key}: expected {expected}, got {got!r}")
+            raise UserInputError(f"{source}: {key}: expected {expected}, got {quote(repr(got))}")
 
-    need(math.isfinite(scenario.duration) and scenario.duration > 0, "duration", "a positive number of seconds", scenario.duration)
-    need(scenario.random_seed >= 0, "random_seed", "an integer >= 0", scenario.random_seed)
-    need(scenario.target_realtime_rate >= 0, "target_realtime_rate", ">= 0 (0: as fast as possible)", scenario.target_realtime_rate)
+    return need
+
+
+def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1) -> None:
+    """Check the fields' value rules (also of a scenario made in code) and the cross-field rules; raise
+    UserInputError with the offending key."""
+    need = _needs(source)
+    bad = violation(scenario)
+    if bad:
+        need(False, *bad)
     need(scenario.failure in FAILURE_CRITERIA, "failure", f"one of {list(FAILURE_CRITERIA)}", scenario.failure)
     if isinstance(scenario.robot, (MujocoGo1, DrakeGo1)):
         init = scenario.robot.initial_state
         if init is not None:
             need(bool(init.dataset), "robot.initial_state.dataset", "a dataset file (.npz or chunk folder)", init.dataset)
-        obs = scenario.robot.observation
-        need(obs.latency_ticks >= 0, "robot.observation.latency_ticks", ">= 0", obs.latency_ticks)
-        for group, std in obs.noise_std.items():
-            need(group in S.GROUPS, f"robot.observation.noise_std.{group}", f"a state group in {sorted(S.GROUPS)}", group)
-            need(std >= 0, f"robot.observation.noise_std.{group}", ">= 0", std)
+        for group in scenario.robot.observation.noise_std:
+            need(group in S.GROUPS, f"robot.observation.noise_std.{quote(group)}", f"a state group in {sorted(S.GROUPS)}", group)
     else:
         need(not scenario.disturbances, "disturbances", "an empty list with a hardware robot (pushes need !MujocoGo1)",
              f"{len(scenario.disturbances)} entries")
@@ -479,36 +499,23 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
     for i, seg in enumerate(scenario.commands):
         key = f"commands[{i}]"
         need(seg.gait in GAITS, f"{key}.gait", f"one of {list(GAITS)}", seg.gait)
-        need(len(seg.velocity) == 3, f"{key}.velocity", "3 values [v_x, v_y, omega_z]", seg.velocity)
-        need(seg.ramp_time >= 0, f"{key}.ramp_time", ">= 0", seg.ramp_time)
         need(seg.start_time > last, f"{key}.start_time", "strictly increasing start times", seg.start_time)
         last = seg.start_time
     need(scenario.commands[0].start_time <= 0, "commands[0].start_time", "0 (the first segment starts the run)", scenario.commands[0].start_time)
     validate_disturbances(scenario, need)
-    if scenario.corridor is not None:
-        need(scenario.corridor.length > 0 and scenario.corridor.width > 0, "corridor", "positive length and width",
-             f"length={scenario.corridor.length}, width={scenario.corridor.width}")
-    vis = scenario.visualization
-    if vis.publish_period is not None:
-        need(vis.publish_period > 0, "visualization.publish_period", "> 0 seconds", vis.publish_period)
 
 
 def _validate_controller(c, need, cfg: Go1Config) -> None:
     if isinstance(c, HoldPose):
         return
-    need(c.planner.flow_steps >= 1, "controller.planner.flow_steps", ">= 1", c.planner.flow_steps)
     if isinstance(c, DynaFlow):
-        need(c.actions_per_plan >= 1, "controller.actions_per_plan", ">= 1", c.actions_per_plan)
         if c.replan_period is not None:
             need(math.isclose(c.replan_period / cfg.control_dt, c.actions_per_plan), "controller.replan_period",
                  f"actions_per_plan * control_dt = {c.actions_per_plan * cfg.control_dt:g} s (or omit it)", c.replan_period)
-        need(0 <= c.latency_ticks <= c.actions_per_plan, "controller.latency_ticks", "between 0 and actions_per_plan", c.latency_ticks)
+        need(c.latency_ticks <= c.actions_per_plan, "controller.latency_ticks", "between 0 and actions_per_plan", c.latency_ticks)
         need(c.latency_ticks + c.actions_per_plan <= cfg.horizon, "controller.actions_per_plan",
              f"latency_ticks + actions_per_plan <= horizon ({cfg.horizon})", c.actions_per_plan)
-        if c.max_latency_ms is not None:
-            need(c.max_latency_ms > 0, "controller.max_latency_ms", "> 0 (or null for no deadline)", c.max_latency_ms)
     else:
-        need(c.num_actions >= 1, "controller.num_actions", ">= 1", c.num_actions)
         if c.actions_per_segment is not None:
             need(1 <= c.actions_per_segment <= cfg.horizon, "controller.actions_per_segment", f"between 1 and the horizon ({cfg.horizon})", c.actions_per_segment)
 
@@ -522,6 +529,10 @@ def validate_disturbances(scenario: Scenario, need) -> None:
     for i, d in enumerate(scenario.disturbances):
         key = f"disturbances[{i}]"
         check_disturbance(d, key, need)
+        if isinstance(d, (Push, RandomPush)):
+            need(max(_as_list(d.start_time)) < scenario.duration, f"{key}.start_time",
+                 f"a time before the scenario's end (duration {scenario.duration:g} s): a later push is never applied",
+                 d.start_time)
         kind = DISTURBANCE_KINDS.get(type(d))
         if kind is None:
             continue
@@ -541,78 +552,58 @@ def _as_list(v) -> list:
 
 
 def check_disturbance(d, key: str, need) -> None:
-    """Value checks of one disturbance entry; `need(cond, key, expected, got)` raises."""
-    def rng(name: str, lo: float = 0.0, hi: float = math.inf, integer: bool = False) -> None:
+    """Value checks of one disturbance entry (its fields' rules, then ranges and sizes); `need(cond, key, expected,
+    got)` raises."""
+    bad = violation(d, key)
+    if bad:
+        need(False, *bad)
+
+    def rng(name: str, integer: bool = False) -> None:
         r = getattr(d, name)
-        ok = len(r) == 2 and lo <= r[0] <= r[1] <= hi and all(math.isfinite(x) for x in r)
-        if integer:
-            ok = ok and all(float(x).is_integer() for x in r)
-        need(ok, f"{key}.{name}", f"a range [min, max] with {lo:g} <= min <= max <= {hi:g}" + (" (integers)" if integer else ""), r)
+        ok = len(r) == 2 and r[0] <= r[1] and (not integer or all(float(x).is_integer() for x in r))
+        need(ok, f"{key}.{name}", "a range [min, max] with min <= max" + (" (integers)" if integer else ""), r)
 
-    def val(name: str, lo: float = 0.0, hi: float = math.inf) -> None:
+    def per(name: str, n: int, may_be_empty: bool = True) -> None:
         v = getattr(d, name)
-        need(math.isfinite(v) and lo <= v <= hi, f"{key}.{name}", f"a number in [{lo:g}, {hi:g}]", v)
+        need(len(v) in ((0, 1, n) if may_be_empty else (1, n)), f"{key}.{name}", f"1 or {n} values", v)
 
-    def per(name: str, n: int, lo: float = -math.inf, may_be_empty: bool = True) -> None:
-        v = getattr(d, name)
-        sizes = (0, 1, n) if may_be_empty else (1, n)
-        need(len(v) in sizes and all(math.isfinite(x) and x >= lo for x in v), f"{key}.{name}",
-             f"1 or {n} values" + (f" >= {lo:g}" if lo > -math.inf else ""), v)
-
-    if isinstance(d, Push):
-        need(d.duration > 0 and d.magnitude >= 0, key, "duration > 0 and magnitude >= 0", f"duration={d.duration}, magnitude={d.magnitude}")
-    elif isinstance(d, RandomPush):
+    if isinstance(d, RandomPush):
         for name in ("magnitude", "direction_deg", "start_time", "duration"):
-            rng(name, -math.inf if name == "direction_deg" else 0.0)
+            rng(name)
         need(d.duration[0] > 0, f"{key}.duration", "a range with min > 0", d.duration)
     elif isinstance(d, SensorNoise):
-        val("scale")
         for ch, n in _NOISE_CHANNELS.items():
-            val(f"{ch}_std")
             per(f"{ch}_bias", n)
     elif isinstance(d, RandomSensorNoise):
-        val("scale")
         for ch in _NOISE_CHANNELS:
             rng(f"{ch}_std")
-            val(f"{ch}_bias")
     elif isinstance(d, Latency):
-        for name in ("observation_ticks", "actuation_ticks"):
-            val(name)
-        val("late_ticks", 1)
-        val("drop_probability", 0, 1)
-        val("late_probability", 0, 1)
         need(d.drop_probability + d.late_probability <= 1, key, "drop_probability + late_probability <= 1",
              d.drop_probability + d.late_probability)
     elif isinstance(d, RandomLatency):
-        for name in ("observation_ticks", "actuation_ticks"):
+        for name in ("observation_ticks", "actuation_ticks", "late_ticks"):
             rng(name, integer=True)
-        rng("late_ticks", 1, integer=True)
-        rng("drop_probability", 0, 1)
-        rng("late_probability", 0, 1)
+        rng("drop_probability")
+        rng("late_probability")
         need(d.drop_probability[1] + d.late_probability[1] <= 1, key, "max drop_probability + max late_probability <= 1",
              d.drop_probability[1] + d.late_probability[1])
     elif isinstance(d, MotorStrength):
-        per("strength", 12, 0.0, may_be_empty=False)
-        per("torque_limit", 12, 0.0, may_be_empty=False)
+        per("strength", 12, may_be_empty=False)
+        per("torque_limit", 12, may_be_empty=False)
     elif isinstance(d, RandomMotorStrength):
         rng("strength")
         rng("torque_limit")
     elif isinstance(d, Payload):
-        val("mass")
-        need(len(d.com_offset) == 3 and all(math.isfinite(x) for x in d.com_offset), f"{key}.com_offset", "3 values (m)", d.com_offset)
+        need(len(d.com_offset) == 3, f"{key}.com_offset", "3 values (m)", d.com_offset)
     elif isinstance(d, RandomPayload):
         rng("mass")
-        need(len(d.com_offset) == 3 and all(0 <= x < math.inf for x in d.com_offset), f"{key}.com_offset",
-             "3 maxima >= 0 (m)", d.com_offset)
-    elif isinstance(d, Ground):
-        need(d.friction is None or (math.isfinite(d.friction) and d.friction > 0), f"{key}.friction", "> 0 (or null)", d.friction)
-        val("slope_deg", 0, 45)
-        need(math.isfinite(d.slope_direction_deg), f"{key}.slope_direction_deg", "a finite angle", d.slope_direction_deg)
+        need(len(d.com_offset) == 3 and all(x >= 0 for x in d.com_offset), f"{key}.com_offset", "3 maxima >= 0 (m)",
+             d.com_offset)
     elif isinstance(d, RandomGround):
         if d.friction:
-            rng("friction", 1e-6)
-        rng("slope_deg", 0, 45)
-        rng("slope_direction_deg", -math.inf)
+            rng("friction")
+        rng("slope_deg")
+        rng("slope_direction_deg")
 
 
 _NOISE_CHANNELS = {"joint_position": 12, "joint_velocity": 12, "gyro": 3, "orientation": 3, "base_velocity": 3}
@@ -623,12 +614,7 @@ def parse_disturbance(raw, source: str, key: str):
     value-checked like a scenario's entry; errors name `source` and `key`."""
     check(raw, Disturbance, key, source, scalars=DRAKE)
     entry = yaml_load_typed(schema=_DisturbanceEntry, data=_dump_entry(raw)).entry
-
-    def need(cond: bool, k: str, expected: str, got) -> None:
-        if not cond:
-            raise UserInputError(f"{source}: {k}: expected {expected}, got {got!r}")
-
-    check_disturbance(entry, key, need)
+    check_disturbance(entry, key, _needs(source))
     return entry
 
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 import typing
 from pathlib import Path
 from typing import Annotated, Any, Dict, List, Optional
@@ -21,7 +20,7 @@ from pydrake.common.yaml import yaml_load_data
 
 from dynaflow_drake import yaml_input
 from dynaflow_drake.composition import scenario as sc
-from dynaflow_drake.config_schema import PLAIN, AtLeast, check
+from dynaflow_drake.config_schema import PLAIN, SEED, AtLeast, Range, check, describe
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import GO1
 from dynaflow_drake.systems.disturbances import PushSpec, sample_push
@@ -37,10 +36,10 @@ HOLD_POSE = "hold_pose"  # the single "method" of a !HoldPose scenario (no plann
 class PushRanges:
     """`push:`: each value of trial i's push drawn uniformly from its [min, max] range (defaults: !RandomPush's)."""
 
-    magnitude: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().magnitude)
-    direction_deg: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().direction_deg)
-    start_time: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().start_time)
-    duration: List[float] = dataclasses.field(default_factory=lambda: sc.RandomPush().duration)
+    magnitude: List[Annotated[float, sc.PUSH_N]] = dataclasses.field(default_factory=lambda: sc.RandomPush().magnitude)
+    direction_deg: List[Annotated[float, sc.ANGLE]] = dataclasses.field(default_factory=lambda: sc.RandomPush().direction_deg)
+    start_time: List[Annotated[float, sc.SECONDS]] = dataclasses.field(default_factory=lambda: sc.RandomPush().start_time)
+    duration: List[Annotated[float, sc.SECONDS]] = dataclasses.field(default_factory=lambda: sc.RandomPush().duration)
 
 
 @dataclasses.dataclass
@@ -48,7 +47,7 @@ class Grid:
     """`grid:`: every combination is one cell (latency_ticks None: the scenario's)."""
 
     actions_per_plan: Annotated[List[int], AtLeast(1)] = dataclasses.field(default_factory=lambda: [5])
-    flow_steps: Annotated[List[int], AtLeast(1)] = dataclasses.field(default_factory=lambda: [1])
+    flow_steps: Annotated[List[Annotated[int, Range(1, 64)]], AtLeast(1)] = dataclasses.field(default_factory=lambda: [1])
     latency_ticks: Optional[Annotated[List[int], AtLeast(1)]] = None
 
 
@@ -58,7 +57,7 @@ class SpecFile:
     read like a scenario's); a sweep is {disturbance: !Entry {...}, <field>: [values]}."""
 
     trials: Annotated[int, AtLeast(1)] = 1000
-    seed: Annotated[int, AtLeast(0)] = 0
+    seed: Annotated[int, SEED] = 0
     push: Optional[PushRanges] = None
     disturbances: Optional[List[Any]] = None
     sweeps: Optional[Dict[str, Dict[str, Any]]] = None
@@ -191,8 +190,8 @@ def parse_spec(raw, source: str, horizon: int = GO1.horizon, need_methods: bool 
     f = SpecFile(**{k: v for k, v in raw.items() if not str(k).startswith("_")})  # root `_` keys hold YAML anchors
     push = {k: [float(x) for x in r] for k, r in dataclasses.asdict(PushRanges(**(f.push or {}))).items()}
     for key, r in push.items():
-        if len(r) != 2 or not all(math.isfinite(x) for x in r) or r[0] > r[1] or (key != "direction_deg" and r[0] < 0):
-            fail(f"push.{key}", f"expected [min, max] with 0 <= min <= max, got {r!r}")
+        if len(r) != 2 or r[0] > r[1]:
+            fail(f"push.{key}", f"expected [min, max] with min <= max, got {describe(r)}")
     grid = Grid(**(f.grid or {}))
     lat = None if grid.latency_ticks is None else _int_list(grid.latency_ticks, "grid.latency_ticks", fail, 0, None)
     apc = _int_list(grid.actions_per_plan, "grid.actions_per_plan", fail, 1, horizon - max(lat or (latency_ticks,)))
@@ -204,7 +203,7 @@ def parse_spec(raw, source: str, horizon: int = GO1.horizon, need_methods: bool 
         if name not in METHODS:
             fail(f"methods.{name}", f"unknown method (expected one of {list(METHODS)})")
         if not ck:
-            fail(f"methods.{name}", f"expected a checkpoint path, got {ck!r}")
+            fail(f"methods.{name}", f"expected a checkpoint path, got {describe(ck)}")
     if need_methods and not methods:
         fail("methods", f"expected at least one of {list(METHODS)} with a checkpoint path")
     disturbances = tuple(sc.parse_disturbance(d, source, f"disturbances[{i}]") for i, d in enumerate(f.disturbances or ()))
@@ -227,15 +226,15 @@ def _sweeps(v: dict, source: str, fail) -> tuple:
         if field not in hints or field == "seed":
             fail(f"{key}.{field}", f"not a field of !{type(entry).__name__} (expected one of {sorted(set(hints) - {'seed'})})")
         check(values, Annotated[List[float], AtLeast(1)], f"{key}.{field}", source, scalars=PLAIN)
-        if len(set(values)) != len(values) or not all(math.isfinite(x) for x in values):
-            fail(f"{key}.{field}", f"expected distinct finite numbers, got {values!r}")
+        if len(set(values)) != len(values):
+            fail(f"{key}.{field}", f"expected distinct numbers, got {describe(values)}")
         t = hints[field]
         if int in (t, *typing.get_args(t)) and not all(float(x).is_integer() for x in values):
-            fail(f"{key}.{field}", f"expected integers (ticks), got {values!r}")
+            fail(f"{key}.{field}", f"expected integers (ticks), got {describe(values)}")
         for x in values:
             def need(cond, k, expected, got, _x=x, _field=field):
                 if not cond:
-                    fail(k, f"expected {expected}, got {got!r} (with {_field} = {_x:g})")
+                    fail(k, f"expected {expected}, got {describe(got)} (with {_field} = {_x:g})")
 
             sc.check_disturbance(sc.with_value(entry, field, x), f"{key}.disturbance", need)
         out.append(Sweep(str(name), entry, str(field), tuple(float(x) for x in values)))
@@ -246,7 +245,7 @@ def _int_list(v: list, key: str, fail, lo: int, hi: int | None) -> tuple:
     """The values of a (type-checked, non-empty) list of integers, each in [lo, hi] and distinct."""
     for x in v:
         if x < lo or (hi is not None and x > hi):
-            fail(key, f"expected integers >= {lo}" + (f" and <= the horizon {hi}" if hi is not None else "") + f", got {x!r}")
+            fail(key, f"expected integers >= {lo}" + (f" and <= the horizon {hi}" if hi is not None else "") + f", got {describe(x)}")
     if len(set(v)) != len(v):
-        fail(key, f"expected distinct values, got {v!r}")
+        fail(key, f"expected distinct values, got {describe(v)}")
     return tuple(v)

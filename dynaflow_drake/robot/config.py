@@ -36,6 +36,10 @@ def _per_leg(hip: float, thigh: float, calf: float) -> tuple[float, ...]:
 # the retargeted German Shepherd gallop, whose joint angles lie up to 0.70 (hip), 1.44 (thigh) and 0.65 (calf)
 # rad from the nominal pose (docs/mocap.md): |u| <= 1 then reaches them with >= 10 % to spare.
 ACTION_SCALES = {"default": _per_leg(0.3, 0.5, 0.5), "gallop": _per_leg(0.8, 1.6, 0.8)}
+# The velocity commands (v_x, v_y in m/s, omega_z in rad/s; [min, max] each) a Go1 can be asked for: a bound on
+# what a command can mean, not what a checkpoint tracks (the data go to 2 m/s, the retargeted gallop 3.37 m/s).
+# Not part of the conventions (no model hash): scenarios and Monte Carlo specs are checked against it.
+COMMAND_ENVELOPE = ((-2.0, 4.0), (-1.5, 1.5), (-4.0, 4.0))
 
 
 @dataclasses.dataclass(frozen=True)
