@@ -5,11 +5,12 @@ from __future__ import annotations
 import dataclasses
 import typing
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 
 from dynaflow_drake import yaml_input
-from dynaflow_drake.config_schema import PLAIN, check_fields
+from dynaflow_drake.config_schema import NON_NEGATIVE, PLAIN, POSITIVE, SEED, Range, check_fields, hints, quote, violation
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow.dit import DiTConfig
 from dynaflow_drake.flow.methods import Method
@@ -24,41 +25,40 @@ class TrainConfig:
 
     method: str = "dynaflow"
     model: DiTConfig = DiTConfig()
-    horizon: int = 16
-    batch_size: int = 1024
-    steps: int = 25_000
-    learning_rate: float = 2e-4
-    ema_decay: float = 0.995
-    grad_clip: float = 1.0
-    seed: int = 0
-    held_out_fraction: float = 0.1
-    warmup_steps: int = 0  # linear learning-rate warm-up from 0
-    state_weights: typing.Dict[str, float] = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
-    time_weights: typing.Tuple[float, ...] = ()  # empty: uniform over the horizon
-    flow_time_power: float = 1.0  # t = u ** p, u ~ U(0, 1): p > 1 puts more training at t near 0 (1-step sampling)
-    state_std_floor: float = 0.01  # the state normalizer's minimum std (raw units)
+    horizon: Annotated[int, Range(1, 1024)] = 16
+    batch_size: Annotated[int, Range(1, 2**20)] = 1024
+    steps: Annotated[int, Range(1, 10**9)] = 25_000
+    learning_rate: Annotated[float, Range(0.0, 1.0, open="lo")] = 2e-4
+    ema_decay: Annotated[float, Range(0.0, 1.0, open="hi")] = 0.995
+    grad_clip: Annotated[float, POSITIVE] = 1.0
+    seed: Annotated[int, SEED] = 0
+    held_out_fraction: Annotated[float, Range(0.0, 1.0, open="hi")] = 0.1
+    warmup_steps: Annotated[int, NON_NEGATIVE] = 0  # linear learning-rate warm-up from 0
+    state_weights: typing.Dict[str, Annotated[float, NON_NEGATIVE]] = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
+    time_weights: typing.Tuple[Annotated[float, NON_NEGATIVE], ...] = ()  # empty: uniform over the horizon
+    flow_time_power: Annotated[float, Range(0.0, 100.0, open="lo")] = 1.0  # t = u ** p, u ~ U(0, 1): p > 1 puts more training at t near 0 (1-step sampling)
+    state_std_floor: Annotated[float, POSITIVE] = 0.01  # the state normalizer's minimum std (raw units)
     command_error_input: bool = False  # also feed the network (command − body velocity), normalized
     network_dtype: str = "float32"  # the network's compute dtype in training ("bfloat16": faster; Φ stays float32)
-    phi_unroll: int = 1  # control steps per iteration of Φ's scan over the horizon
-    log_every: int = 50
-    checkpoint_every: int = 1000
+    phi_unroll: Annotated[int, Range(1)] = 1  # control steps per iteration of Φ's scan over the horizon
+    log_every: Annotated[int, Range(1)] = 50
+    checkpoint_every: Annotated[int, Range(1)] = 1000
 
     def __post_init__(self):
+        bad = violation(self)
+        if bad:
+            raise UserInputError(f"{bad[0]}: expected {bad[1]}, got {quote(repr(bad[2]))}")
+        self.model.check("model")
         Method(self.method)
         known = [*S.GROUPS, *S.SUBGROUPS]
         unknown = sorted(set(self.state_weights) - set(known))
         if unknown:
-            raise UserInputError(f"state_weights: unknown groups {unknown}; expected a subset of {known}")
-        if self.time_weights and len(self.time_weights) != self.horizon:
-            raise UserInputError(f"time_weights: expected {self.horizon} values (the horizon), got {len(self.time_weights)}")
-        for name in ("batch_size", "steps", "horizon", "log_every", "checkpoint_every", "phi_unroll"):
-            if getattr(self, name) < 1:
-                raise UserInputError(f"{name}: expected >= 1, got {getattr(self, name)}")
+            raise UserInputError(f"state_weights: unknown groups {quote(unknown)}; expected a subset of {known}")
+        if self.time_weights and (len(self.time_weights) != self.horizon or not any(self.time_weights)):
+            raise UserInputError(f"time_weights: expected {self.horizon} values (the horizon), not all 0, got "
+                                 f"{quote(list(self.time_weights))}")
         if self.network_dtype not in NETWORK_DTYPES:
-            raise UserInputError(f"network_dtype: expected one of {list(NETWORK_DTYPES)}, got {self.network_dtype!r}")
-        if self.warmup_steps < 0 or self.flow_time_power <= 0 or self.state_std_floor <= 0:
-            raise UserInputError(f"warmup_steps >= 0, flow_time_power > 0 and state_std_floor > 0 expected, got "
-                                 f"{self.warmup_steps}, {self.flow_time_power}, {self.state_std_floor}")
+            raise UserInputError(f"network_dtype: expected one of {list(NETWORK_DTYPES)}, got {quote(repr(self.network_dtype))}")
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -69,9 +69,9 @@ class TrainConfig:
     def from_dict(cls, d: dict, source: str = "config") -> "TrainConfig":
         d = dict(d)
         fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - fields)
+        unknown = sorted(map(str, set(d) - fields))
         if unknown:
-            raise UserInputError(f"{source}: unknown keys {unknown}; expected a subset of {sorted(fields)}")
+            raise UserInputError(f"{source}: unknown keys {quote(unknown)}; expected a subset of {sorted(fields)}")
         if "state_weights" in d:
             d["state_weights"] = {**{g: 1.0 for g in S.GROUPS}, **d["state_weights"]}
         if "time_weights" in d:
@@ -83,7 +83,7 @@ class TrainConfig:
             elif isinstance(model, dict):
                 model_fields = {f.name for f in dataclasses.fields(DiTConfig)}
                 if set(model) - model_fields:
-                    raise UserInputError(f"model: unknown keys {sorted(set(model) - model_fields)}")
+                    raise UserInputError(f"model: unknown keys {quote(sorted(map(str, set(model) - model_fields)))}")
                 model = DiTConfig(**model)
             return cls(model=model, **d)
         except (TypeError, UserInputError) as e:
@@ -103,12 +103,12 @@ class TrainConfig:
             return cls.from_dict(presets[spec], source=f"preset {spec}")
         path = Path(spec)
         if not path.is_file():
-            raise UserInputError(f"--config: {spec!r} is neither a preset {sorted(presets)} nor a file")
+            raise UserInputError(f"--config: {quote(repr(spec))} is neither a preset {sorted(presets)} nor a file")
         d = yaml_input.load(yaml_input.read_text(path, "training config"), str(path)) or {}
         if not isinstance(d, dict):
             raise UserInputError(f"{path}: expected a mapping of config keys, got {type(d).__name__}")
         # a file may also name a preset to start from, and the model by its preset name; unknown keys: from_dict's
-        file_types = {**typing.get_type_hints(cls), "preset": str, "model": typing.Union[str, DiTConfig]}
+        file_types = {**hints(cls), "preset": str, "model": typing.Union[str, DiTConfig]}
         check_fields(d, file_types, str(path), scalars=PLAIN)
         base = presets.get(d.pop("preset", "default"), None)
         if base is None:

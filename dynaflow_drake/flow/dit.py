@@ -5,11 +5,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from typing import Annotated
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from dynaflow_drake.config_schema import Range
 from dynaflow_drake.errors import UserInputError
 
 
@@ -17,12 +19,22 @@ from dynaflow_drake.errors import UserInputError
 class DiTConfig:
     """Size of the network; `in_dim`/`out_dim` are set by the method (DynaFlow: 37 -> 12 actions)."""
 
-    d_model: int = 416
-    num_heads: int = 8
-    depth: int = 3
-    mlp_ratio: float = 4.0
-    cond_hidden: int = 512
-    time_freqs: int = 256
+    d_model: Annotated[int, Range(2, 8192)] = 416
+    num_heads: Annotated[int, Range(1, 256)] = 8
+    depth: Annotated[int, Range(1, 64)] = 3
+    mlp_ratio: Annotated[float, Range(0.0, 64.0, open="lo")] = 4.0
+    cond_hidden: Annotated[int, Range(1, 65536)] = 512
+    time_freqs: Annotated[int, Range(2, 65536)] = 256
+
+    def check(self, key: str = "model") -> None:
+        """Raise UserInputError unless the sizes fit together: the position and time features are sin/cos pairs
+        (d_model, time_freqs even), the heads split d_model evenly, the MLP has a unit."""
+        if self.d_model % 2 or self.d_model % self.num_heads:
+            raise UserInputError(f"{key}.d_model: expected an even multiple of {key}.num_heads ({self.num_heads}), got {self.d_model}")
+        if self.time_freqs % 2:
+            raise UserInputError(f"{key}.time_freqs: expected an even number (sin/cos pairs), got {self.time_freqs}")
+        if int(self.d_model * self.mlp_ratio) < 1:
+            raise UserInputError(f"{key}.mlp_ratio: expected d_model x mlp_ratio >= 1, got {self.mlp_ratio}")
 
     @classmethod
     def preset(cls, name: str) -> "DiTConfig":
