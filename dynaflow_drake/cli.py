@@ -35,6 +35,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+MAX_ERROR_CHARS = 2000  # a message that quotes more than this is cut (each loader already bounds what it quotes)
+
+
+def one_line(message: str) -> str:
+    """An error message as one line of at most MAX_ERROR_CHARS characters."""
+    message = " ".join(message.split("\n"))
+    return message if len(message) <= MAX_ERROR_CHARS else f"{message[:MAX_ERROR_CHARS]}... ({len(message):,} characters)"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -44,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except UserInputError as e:
-        print(f"dynaflow: error: {e}", file=sys.stderr)
+        print(f"dynaflow: error: {one_line(str(e))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("dynaflow: interrupted", file=sys.stderr)

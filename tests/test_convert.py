@@ -40,7 +40,7 @@ def trot(cfg):
 def _convert(tmp_path, cfg, **arrays_and_kwargs):
     kwargs = {k: arrays_and_kwargs.pop(k) for k in list(arrays_and_kwargs) if not isinstance(arrays_and_kwargs[k], np.ndarray)}
     np.savez(tmp_path / "src.npz", **arrays_and_kwargs)
-    return convert_npz(tmp_path / "src.npz", tmp_path / "out.npz", cfg, **{"gait": "trot", **kwargs})
+    return convert_npz(tmp_path / "src.npz", tmp_path / "out.npz", cfg, **{"gait": "trot", "command": "mean", **kwargs})
 
 
 def test_a_clean_trot_converts_without_warnings(trot, cfg, tmp_path):
@@ -153,15 +153,17 @@ def test_source_controller_is_recorded_never_assumed(trot, cfg, tmp_path):
 def test_cli_warns_on_stderr_and_refuses_in_one_line(trot, tmp_path, capsys):
     states, actions = trot
     np.savez(tmp_path / "src.npz", states=states, actions=actions)
-    assert cli.main(["data", "convert", str(tmp_path / "src.npz"), "--out", str(tmp_path / "o.npz"), "--gait", "0"]) == 0
+    assert cli.main(["data", "convert", str(tmp_path / "src.npz"), "--out", str(tmp_path / "o.npz"), "--gait", "0",
+                     "--command", "mean"]) == 0
     captured = capsys.readouterr()
     assert "wrote" in captured.out and captured.err.startswith("dynaflow: warning: ") and "--controller" in captured.err
     np.savez(tmp_path / "body.npz", states=_body_frame(states))
-    assert cli.main(["data", "convert", str(tmp_path / "body.npz"), "--out", str(tmp_path / "o2.npz"), "--gait", "trot"]) == 2
+    assert cli.main(["data", "convert", str(tmp_path / "body.npz"), "--out", str(tmp_path / "o2.npz"), "--gait", "trot",
+                     "--command", "1", "0", "0"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"dynaflow: error: {tmp_path / 'body.npz'}: ") and "\n" not in err and not (tmp_path / "o2.npz").exists()
     assert cli.main(["data", "convert", str(tmp_path / "body.npz"), "--out", str(tmp_path / "o2.npz"), "--gait", "trot",
-                     "--linear-velocity-frame", "body"]) == 0
+                     "--command", "1", "0", "0", "--linear-velocity-frame", "body"]) == 0
 
 
 def test_unconverted_file_says_how_to_convert(trot, cfg, tmp_path):
@@ -194,7 +196,8 @@ def test_info_verdict_tells_a_foreign_controller_from_feasible_data(cfg, tmp_pat
         if controller is None:
             (tmp_path / "ctrl.yaml").write_text("kp: 20\nkd: 0.5\n")
             controller = tmp_path / "ctrl.yaml"
-        convert_npz(tmp_path / f"{name}.npz", tmp_path / f"{name}_c.npz", cfg, gait="trot", controller=source_controller(controller, cfg))
+        convert_npz(tmp_path / f"{name}.npz", tmp_path / f"{name}_c.npz", cfg, gait="trot", command="mean",
+                    controller=source_controller(controller, cfg))
         info = dataset_info(load_dataset(tmp_path / f"{name}_c.npz", cfg), cfg, replay=1, horizon=16)
         verdicts[name] = info["verdict"]
         assert format_info(info, name).splitlines()[-1] == f"  verdict: {info['verdict']['text']}"
@@ -202,3 +205,21 @@ def test_info_verdict_tells_a_foreign_controller_from_feasible_data(cfg, tmp_pat
     foreign = verdicts["foreign"]
     assert foreign["verdict"] == "conventions mismatch" and "kp 20.0 (this project's 40.0)" in foreign["text"]
     assert "worst transitions: trajectory 0 step" in foreign["text"] and foreign["worst"][0]["error"] > 0.1
+
+
+def test_an_array_it_does_not_use_is_refused_unless_ignored(trot, cfg, tmp_path, capsys):
+    """A misspelled `command` array would be left out without a word: refused, named, converted only with --ignore-extra;
+    without commands the converter asks for --command (no silent default)."""
+    states, _ = trot
+    np.savez(tmp_path / "src.npz", states=states, command=np.tile([0.5, 0.0, 0.0], (STEPS, 1)))
+    argv = ["data", "convert", str(tmp_path / "src.npz"), "--out", str(tmp_path / "o.npz"), "--gait", "trot"]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unexpected array(s) ['command']" in err and "--ignore-extra" in err and not (tmp_path / "o.npz").exists()
+    assert cli.main(argv + ["--ignore-extra"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no 'commands' array; pass --command VX VY WZ" in err and "\n" not in err and not (tmp_path / "o.npz").exists()
+    assert cli.main(argv + ["--ignore-extra", "--command", "50", "0", "0"]) == 2
+    assert "the Go1's command envelope" in capsys.readouterr().err
+    assert cli.main(argv + ["--ignore-extra", "--command", "0.5", "0", "0"]) == 0
+    assert load_dataset(tmp_path / "o.npz", cfg).meta["commands_from"] == "argument"

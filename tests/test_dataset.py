@@ -123,8 +123,15 @@ def test_missing_and_corrupt_files(tmp_path, cfg):
     with pytest.raises(UserInputError, match="no such dataset file"):
         load_dataset(tmp_path / "nope.npz", cfg)
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
-    with pytest.raises(UserInputError, match=r"junk.npz: not a readable .npz dataset"):
+    with pytest.raises(UserInputError, match=r"junk.npz: not a .npz dataset \(a .npz is a zip archive of numpy arrays; "
+                                             r"this file starts with b'not '\)$"):
         load_dataset(tmp_path / "junk.npz", cfg)
+    (tmp_path / "cut.npz").write_bytes(npz_bytes({"states": np.zeros((1, 2, 37), np.float32)})[:60])
+    with pytest.raises(UserInputError, match=r"cut.npz: not a readable .npz dataset \(File is not a zip file\)"):
+        load_dataset(tmp_path / "cut.npz", cfg)
+    np.savez(tmp_path / "objects.npz", states=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(UserInputError, match=r"objects.npz: an array holds Python objects \(pickled data\), which are never loaded"):
+        load_dataset(tmp_path / "objects.npz", cfg)
     write_bytes_atomic(tmp_path / "nometa.npz", npz_bytes({"states": np.zeros((1, 2, 37), np.float32)}))
     with pytest.raises(UserInputError, match="missing array 'meta'"):
         load_dataset(tmp_path / "nometa.npz", cfg)
@@ -162,7 +169,7 @@ def test_convert_plain_states_file(home, cfg, tmp_path):
     states = np.tile(home, (T, 1)) + rng.normal(0, 0.01, (T, 37))
     states[:, 19] = 0.7  # walking forward in the world x direction, facing x
     np.savez(tmp_path / "mine.npz", qpos_qvel=states)
-    ds = convert_npz(tmp_path / "mine.npz", tmp_path / "out.npz", cfg, gait="gallop", states_key="qpos_qvel")
+    ds = convert_npz(tmp_path / "mine.npz", tmp_path / "out.npz", cfg, gait="gallop", states_key="qpos_qvel", command="mean")
     back = load_dataset(tmp_path / "out.npz", cfg)
     assert back.states.shape == (1, T, 37) and back.states.dtype == np.float32 and back.actions is None
     assert (back.gait == 2).all()
@@ -195,7 +202,8 @@ def test_convert_errors(tmp_path, cfg, arrays, kwargs, match):
 
 def test_cli_convert_and_its_one_line_error(home, tmp_path, capsys):
     np.savez(tmp_path / "in.npz", states=np.tile(home, (T, 1)))
-    assert cli.main(["data", "convert", str(tmp_path / "in.npz"), "--out", str(tmp_path / "o.npz"), "--gait", "bound"]) == 0
+    assert cli.main(["data", "convert", str(tmp_path / "in.npz"), "--out", str(tmp_path / "o.npz"), "--gait", "bound",
+                     "--command", "mean"]) == 0
     assert "wrote" in capsys.readouterr().out
     assert cli.main(["data", "convert", str(tmp_path / "in.npz"), "--out", str(tmp_path / "o2.npz")]) == 2
     err = capsys.readouterr().err.strip()

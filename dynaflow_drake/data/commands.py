@@ -7,10 +7,12 @@ import sys
 import time
 from pathlib import Path
 
+from dynaflow_drake.config_schema import quote
 from dynaflow_drake.data.dataset import load_dataset
 from dynaflow_drake.data.generation_spec import PRESETS, GenerationSpec, make_spec, resolve_expert
+from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.expert import get_expert
-from dynaflow_drake.robot.config import GO1
+from dynaflow_drake.robot.config import COMMAND_ENVELOPE, GO1
 
 
 def register(subparsers, bench) -> None:
@@ -58,8 +60,9 @@ def register(subparsers, bench) -> None:
     conv.add_argument("src", type=Path)
     conv.add_argument("--out", type=Path, required=True, help="output .npz")
     conv.add_argument("--gait", help="gait of every trajectory when the file has no 'gait' array (trot, bound, gallop or an id)")
-    conv.add_argument("--command", type=float, nargs=3, metavar=("VX", "VY", "WZ"),
-                      help="command of every step when the file has no 'commands' (default: each trajectory's mean velocity)")
+    conv.add_argument("--command", nargs="+", metavar="VX VY WZ | mean",
+                      help="when the file has no 'commands': every step's command, or 'mean' for each trajectory's mean "
+                           "heading-frame velocity and yaw rate")
     conv.add_argument("--states-key", default="states")
     conv.add_argument("--actions-key", default="actions")
     conv.add_argument("--source", help="text for meta.source")
@@ -68,6 +71,7 @@ def register(subparsers, bench) -> None:
     conv.add_argument("--quaternion-order", choices=("wxyz", "xyzw"), default="wxyz", help="of the source's base quaternion")
     conv.add_argument("--linear-velocity-frame", choices=("world", "body"), default="world",
                       help="frame of the source's base linear velocity")
+    conv.add_argument("--ignore-extra", action="store_true", help="convert a file holding arrays of other names without them")
     conv.set_defaults(func=_convert)
 
 
@@ -100,12 +104,30 @@ def _info(args) -> int:
     return 0
 
 
+def _command_arg(values: list[str] | None):
+    """--command: None, 'mean', or three numbers within robot.config.COMMAND_ENVELOPE."""
+    from dynaflow_drake.data.convert import MEAN_VELOCITY  # yaml: only for this command
+
+    if values is None or values == [MEAN_VELOCITY]:
+        return values and MEAN_VELOCITY
+    try:
+        numbers = [float(v) for v in values]
+    except ValueError:
+        numbers = []
+    if len(numbers) != 3 or not all(lo <= v <= hi for v, (lo, hi) in zip(numbers, COMMAND_ENVELOPE)):
+        envelope = ", ".join(f"{name} in [{lo:g}, {hi:g}]" for name, (lo, hi) in zip(("VX", "VY", "WZ"), COMMAND_ENVELOPE))
+        raise UserInputError(f"--command: expected {MEAN_VELOCITY!r} or VX VY WZ with {envelope} (the Go1's command "
+                             f"envelope), got {quote(' '.join(values))}")
+    return tuple(numbers)
+
+
 def _convert(args) -> int:
     from dynaflow_drake.data.convert import convert_npz, source_controller  # yaml: only for this command
 
-    ds = convert_npz(args.src, args.out, GO1, gait=args.gait, command=args.command, states_key=args.states_key,
+    ds = convert_npz(args.src, args.out, GO1, gait=args.gait, command=_command_arg(args.command), states_key=args.states_key,
                      actions_key=args.actions_key, source=args.source, controller=source_controller(args.controller, GO1),
-                     quaternion_order=args.quaternion_order, linear_velocity_frame=args.linear_velocity_frame)
+                     quaternion_order=args.quaternion_order, linear_velocity_frame=args.linear_velocity_frame,
+                     ignore_extra=args.ignore_extra)
     for warning in ds.meta["convention_warnings"] + [ds.meta["actions_warning"]] * bool(ds.meta["actions_warning"]):
         print(f"dynaflow: warning: {warning}", file=sys.stderr)
     print(f"wrote {args.out} ({ds.n_trajectories} trajectories x {ds.n_steps} steps, actions: {'yes' if ds.actions is not None else 'no'})")

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from dynaflow_drake import yaml_input
+from dynaflow_drake.config_schema import quote
 from dynaflow_drake.data.conditioning import GAITS, gait_id
 from dynaflow_drake.data.conventions import check_states, rotate
 from dynaflow_drake.data.dataset import Dataset, make_meta, read_npz, save_dataset
@@ -22,24 +23,32 @@ from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
 UNKNOWN = "unknown"
+MEAN_VELOCITY = "mean"  # `command`: each trajectory's mean heading-frame velocity and yaw rate
 CONTROLLER_KEYS = ("kp", "kd", "action_scale", "nominal_pose", "control_dt")  # Go1Config's names
 PER_JOINT = ("action_scale", "nominal_pose")  # 12 values, or 3 (hip, thigh, calf) for every leg
 
 
 def convert_npz(src, out, cfg: Go1Config, *, gait: str | None = None, command=None, states_key: str = "states",
                 actions_key: str = "actions", source: str | None = None, controller: dict | None = None,
-                quaternion_order: str = "wxyz", linear_velocity_frame: str = "world") -> Dataset:
+                quaternion_order: str = "wxyz", linear_velocity_frame: str = "world", ignore_extra: bool = False) -> Dataset:
     """Read src (.npz with states (N,T,37) or (T,37), optional actions/commands/gait) and write the dataset out.
 
-    Missing gait ids come from `gait` (a name in GAITS or an id); missing commands from `command` (v_x, v_y, ω_z),
-    or, if that is None too, from each trajectory's mean heading-frame velocity and yaw rate. `controller`: the
+    Missing gait ids come from `gait` (a name in GAITS or an id); missing commands from `command`: (v_x, v_y, ω_z),
+    or MEAN_VELOCITY for each trajectory's mean heading-frame velocity and yaw rate (neither: an error). An array
+    of another name is an error (a misspelled one would be ignored), unless `ignore_extra`. `controller`: the
     source controller's settings (source_controller()). `quaternion_order` "xyzw" / `linear_velocity_frame`
     "body" convert such states to this project's. Warnings: meta.convention_warnings (states), meta.actions_warning.
     """
     src = Path(src)
     raw = read_npz(src)
     if states_key not in raw:
-        raise UserInputError(f"{src}: no array '{states_key}' (have {sorted(raw)}); name the states array with --states-key")
+        raise UserInputError(f"{src}: no array {quote(repr(states_key))} (have {quote(sorted(raw))}); name the states "
+                             "array with --states-key")
+    extra = sorted(set(raw) - {states_key, actions_key, "commands", "gait"})
+    if extra and not ignore_extra:
+        raise UserInputError(f"{src}: unexpected array(s) {quote(extra)}; expected {states_key!r}, and optionally "
+                             f"{actions_key!r}, 'commands', 'gait' (--states-key / --actions-key name others; "
+                             "--ignore-extra converts without them)")
     one_trajectory = raw[states_key].ndim == 2
     states = _as_trajectories(raw[states_key], S.STATE_DIM, f"{src}: {states_key}")
     n, t = states.shape[:2]
@@ -64,11 +73,14 @@ def convert_npz(src, out, cfg: Go1Config, *, gait: str | None = None, command=No
     states, warnings = check_states(states, cfg, f"{src}: {states_key}")
     if "commands" in raw:
         commands, commands_from = _commands(raw["commands"], n, t, one_trajectory, f"{src}: commands")
-    elif command is not None:
-        commands, commands_from = np.broadcast_to(np.asarray(command, np.float32), (n, t, 3)), "argument"
-    else:
+    elif command is None:
+        raise UserInputError(f"{src}: no 'commands' array; pass --command VX VY WZ (every step's), or --command "
+                             f"{MEAN_VELOCITY} (each trajectory's mean heading-frame velocity and yaw rate)")
+    elif isinstance(command, str) and command == MEAN_VELOCITY:
         commands = np.broadcast_to(heading_velocity(states).mean(axis=1, keepdims=True), (n, t, 3))
         commands_from = "mean heading-frame velocity of each trajectory"
+    else:
+        commands, commands_from = np.broadcast_to(np.asarray(command, np.float32), (n, t, 3)), "argument"
     controller = source_controller(None, cfg) if controller is None else controller
     actions_warning = None
     if actions is not None and controller != source_controller("project", cfg):
@@ -97,7 +109,7 @@ def source_controller(spec: str | Path | None, cfg: Go1Config) -> dict:
         raise UserInputError(f"{path}: expected a mapping with any of {list(CONTROLLER_KEYS)}, got {type(data).__name__}")
     unknown = sorted(set(map(str, data)) - set(CONTROLLER_KEYS))
     if unknown:
-        raise UserInputError(f"{path}: unknown key(s) {unknown}; expected any of {list(CONTROLLER_KEYS)}")
+        raise UserInputError(f"{path}: unknown key(s) {quote(unknown)}; expected any of {list(CONTROLLER_KEYS)}")
     return {k: _setting(data[k], k, path) if k in data else UNKNOWN for k in CONTROLLER_KEYS}
 
 

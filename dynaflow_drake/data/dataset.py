@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dynaflow_drake.config_schema import quote
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
@@ -145,15 +146,30 @@ def npz_bytes(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
-def read_npz(path: Path) -> dict[str, np.ndarray]:
-    """All arrays of an .npz file (allow_pickle=False), with clear errors for missing or broken files."""
+ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a .npz is a zip archive (the second: an empty one)
+
+
+def read_npz(path: Path, what: str = "dataset") -> dict[str, np.ndarray]:
+    """All arrays of an .npz file (allow_pickle=False: nothing in it is ever unpickled), with one-line errors for a
+    missing file, a file of another format and a broken archive."""
+    path = Path(path)
     if not path.is_file():
-        raise UserInputError(f"{path}: no such dataset file")
+        raise UserInputError(f"{path}: no such {what} file")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if head not in ZIP_MAGIC:
+        raise UserInputError(f"{path}: not a .npz {what} (a .npz is a zip archive of numpy arrays; this file starts "
+                             f"with {quote(repr(head))})")
     try:
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
-        raise UserInputError(f"{path}: not a readable .npz dataset ({e})") from None
+    except ValueError as e:
+        if "pickle" in str(e):  # numpy's own message advises loading with allow_pickle=True: never
+            raise UserInputError(f"{path}: an array holds Python objects (pickled data), which are never loaded; "
+                                 f"expected a .npz {what} of numeric arrays") from None
+        raise UserInputError(f"{path}: not a readable .npz {what} ({quote(e)})") from None
+    except (OSError, zipfile.BadZipFile, EOFError) as e:
+        raise UserInputError(f"{path}: not a readable .npz {what} ({quote(e)})") from None
 
 
 def load_dataset(path, cfg: Go1Config = GO1, check_model: bool = True) -> Dataset:
@@ -164,7 +180,7 @@ def load_dataset(path, cfg: Go1Config = GO1, check_model: bool = True) -> Datase
     arrays = read_npz(path)
     if "meta" not in arrays:
         raise UserInputError(f"{path}: missing array 'meta' (the metadata as a JSON string): a plain .npz of states? "
-                             f"convert it first: dynaflow data convert {path} --out CONVERTED.npz --gait trot")
+                             f"convert it first: dynaflow data convert {path} --out CONVERTED.npz --gait trot --command mean")
     meta = _parse_meta(arrays.pop("meta"), path)
     check_arrays(arrays, str(path))
     check_meta(meta, str(path), cfg, check_model)

@@ -19,6 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dynaflow_drake.config_schema import quote
+from dynaflow_drake.data.dataset import read_npz
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.expert import observations as O
 from dynaflow_drake.io import write_bytes_atomic
@@ -63,17 +65,16 @@ def read_policy(path: Path) -> PolicyWeights:
         path = path / POLICY_FILE
     if not path.is_file():
         raise UserInputError(f"{path}: expert policy file not found (expected {POLICY_FILE} written by `dynaflow expert train`)")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (ValueError, OSError) as e:
-        raise UserInputError(f"{path}: not a readable .npz policy file ({e})") from None
+    arrays = read_npz(path, "expert policy")
     if "meta" not in arrays:
         raise UserInputError(f"{path}: missing key 'meta' (expected a {FORMAT} file)")
-    meta = json.loads(str(arrays["meta"]))
-    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
-        raise UserInputError(f"{path}: meta.format/format_version: expected {FORMAT!r} v{FORMAT_VERSION}, "
-                             f"got {meta.get('format')!r} v{meta.get('format_version')}")
+    try:
+        meta = json.loads(str(arrays["meta"]))
+    except json.JSONDecodeError as e:
+        raise UserInputError(f"{path}: meta: invalid JSON ({e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        got = f"{meta.get('format')!r} v{meta.get('format_version')}" if isinstance(meta, dict) else type(meta).__name__
+        raise UserInputError(f"{path}: meta.format/format_version: expected {FORMAT!r} v{FORMAT_VERSION}, got {quote(got)}")
     n = meta["num_layers"]
     missing = [k for k in ["obs_mean", "obs_std"] + [f"{p}_{i}" for i in range(n) for p in ("kernel", "bias")] if k not in arrays]
     if missing:
