@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import check_output_file, check_output_folder
 
 # Modules exposing register(subparsers, bench): `subparsers` for top-level commands, `bench` for
 # `dynaflow bench WHAT`. Each subcommand sets `func(args) -> int | None`.
@@ -44,6 +46,14 @@ def one_line(message: str) -> str:
     return message if len(message) <= MAX_ERROR_CHARS else f"{message[:MAX_ERROR_CHARS]}... ({len(message):,} characters)"
 
 
+FILE_SUFFIXES = (".npz", ".json")  # an --out ending in one of these names a file (a dataset, a report), else a folder
+
+
+def check_output(out: Path, key: str = "--out") -> None:
+    """Every command's --out, checked before the command starts (io.check_output_file / check_output_folder)."""
+    (check_output_file if out.suffix in FILE_SUFFIXES else check_output_folder)(out, key)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -51,6 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        if getattr(args, "out", None) is not None:
+            check_output(Path(args.out))
         return int(args.func(args) or 0)
     except UserInputError as e:
         print(f"dynaflow: error: {one_line(str(e))}", file=sys.stderr)

@@ -1,4 +1,5 @@
-"""Atomic file writes: a reader never sees a half-written file, a crash leaves the old one."""
+"""Atomic file writes (a reader never sees a half-written file, a crash leaves the old one) and the checks of an
+output path made before any work starts."""
 
 from __future__ import annotations
 
@@ -7,6 +8,38 @@ import json
 import os
 import tempfile
 from pathlib import Path
+
+from dynaflow_drake.errors import UserInputError
+
+
+def check_output_folder(path: Path, key: str = "--out") -> None:
+    """Raise UserInputError (before any work) unless `path` is a writable folder or one that can be made."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UserInputError(f"{key}: {path} is an existing file, expected a folder (or a path to make one at)")
+    _check_writable(path if path.exists() else _existing_ancestor(path), path, key)
+
+
+def check_output_file(path: Path, key: str = "--out") -> None:
+    """Raise UserInputError (before any work) unless a file can be written at `path` (a folder there cannot)."""
+    path = Path(path)
+    if path.is_dir():
+        raise UserInputError(f"{key}: {path} is an existing folder, expected a file name")
+    _check_writable(_existing_ancestor(path), path, key)
+
+
+def _existing_ancestor(path: Path) -> Path:
+    parent = path.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    return parent
+
+
+def _check_writable(folder: Path, path: Path, key: str) -> None:
+    if not folder.is_dir():
+        raise UserInputError(f"{key}: cannot create {path}: {folder} is a file, not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise UserInputError(f"{key}: cannot write {path}: no write permission in {folder}")
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
@@ -43,5 +76,6 @@ def _umask() -> int:
 
 
 def write_json_atomic(path: Path, obj) -> None:
-    """json.dump obj to path atomically (indented, trailing newline)."""
-    write_bytes_atomic(path, (json.dumps(obj, indent=2) + "\n").encode())
+    """json.dump obj to path atomically (indented, trailing newline); a NaN or infinity in obj is a ValueError
+    (JSON has none; no file of ours holds one)."""
+    write_bytes_atomic(path, (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode())

@@ -3,6 +3,7 @@
 through `dynaflow run`'s checks ends in acceptance or one UserInputError line, never another exception."""
 
 import random
+import shutil
 import time
 
 import pytest
@@ -226,3 +227,63 @@ def test_fuzzed_scenarios_are_accepted_or_refused_in_one_line(tmp_path):
     print(f"fuzz: {total} cases, {outcomes}, {time.perf_counter() - t0:.1f} s")
     assert total == FUZZ_PER_SCENARIO * len(SCENARIOS) >= 1000
     assert outcomes["accepted"] > 0.05 * total and outcomes["refused"] > 0.5 * total  # the mutations do both
+
+
+# ------------------------------------------------------------------------------------- preflight
+
+PUSH_RECOVERY_SPEC = REPO_ROOT / "scenarios" / "montecarlo" / "push_recovery.yaml"
+HOLD = REPO_ROOT / "tests" / "data" / "hold_under_pushes.yaml"
+
+
+def _corrupt_copy(src, dst):
+    """A copy of a checkpoint with one byte of its weights flipped (the manifest still names the old hash)."""
+    shutil.copytree(src, dst)
+    weights = next(dst.glob("weights.msgpack.*"))
+    data = bytearray(weights.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    weights.write_bytes(bytes(data))
+    return dst
+
+
+@pytest.mark.parametrize("command", ["run", "montecarlo", "train"])
+def test_an_output_path_that_cannot_be_a_folder_is_refused_before_any_work(tmp_path, capsys, nothing_starts, command):
+    (tmp_path / "file").write_text("x")
+    argv = {"run": ["run", str(REPO_ROOT / "scenarios" / "stand.yaml"), "--no-progress"],
+            "montecarlo": ["montecarlo", str(HOLD), "--spec", str(PUSH_RECOVERY_SPEC), "--no-progress"],
+            "train": ["train", "--dataset", str(tmp_path / "absent.npz"), "--config", "small"]}[command]
+    line = _one_line_error(argv + ["--out", str(tmp_path / "file")], capsys)
+    assert line == f"dynaflow: error: --out: {tmp_path / 'file'} is an existing file, expected a folder (or a path to make one at)"
+    line = _one_line_error(argv + ["--out", str(tmp_path / "file" / "out")], capsys)
+    assert line.endswith(f"cannot create {tmp_path / 'file' / 'out'}: {tmp_path / 'file'} is a file, not a folder")
+
+
+def test_a_checkpoint_of_another_kind_or_with_corrupt_weights_is_refused_before_any_output(tmp_path, capsys, nothing_starts):
+    scenario = REPO_ROOT / "scenarios" / "push_recovery.yaml"
+    out = tmp_path / "out"
+    corrupt = _corrupt_copy(REPO_ROOT / "models" / "checkpoints" / "dynaflow_go1", tmp_path / "corrupt")
+    for checkpoint, expected in [(corrupt, "sha256 does not match checkpoint.json (corrupted or replaced file)"),
+                                 (REPO_ROOT / "models" / "checkpoints" / "id_go1", "a checkpoint of kind 'dynaflow_inverse_dynamics', "
+                                  "expected a DynaFlow flow model")]:
+        (tmp_path / "mc.yaml").write_text(f"trials: 2\nmethods: {{dynaflow: {checkpoint}}}\n")
+        line = _one_line_error(["montecarlo", str(scenario), "--spec", str(tmp_path / "mc.yaml"), "--out", str(out),
+                                "--no-progress"], capsys)
+        assert f"mc.yaml: methods.dynaflow: {checkpoint}" in line and expected in line, line
+        line = _one_line_error(["run", str(scenario), "--out", str(out), "--no-progress", "--set",
+                                f"controller.planner.checkpoint={checkpoint}"], capsys)
+        assert "controller.planner.checkpoint: " in line and expected in line, line
+        assert not out.exists()
+
+
+def test_a_dataset_of_another_format_is_named_without_numpys_pickle_advice(tmp_path, capsys):
+    line = _one_line_error(["train", "--dataset", str(REPO_ROOT / "README.md"), "--config", "small",
+                            "--out", str(tmp_path / "out")], capsys)
+    assert line == (f"dynaflow: error: {REPO_ROOT / 'README.md'}: not a .npz dataset (a .npz is a zip archive of numpy "
+                    "arrays; this file starts with b'# dy')")
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_error_quoting_a_huge_key_is_one_bounded_line(tmp_path, capsys, nothing_starts):
+    path = tmp_path / "s.yaml"
+    path.write_text("? " + "k" * 500_000 + "\n: 1\n")  # an explicit key: YAML limits implicit ones to 1024 characters
+    line = _one_line_error(["run", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert len(line) < 400 and "(500,000 characters): unknown key" in line, line[:400]

@@ -233,7 +233,8 @@ def tiny_checkpoint(tmp_path_factory, arrays):
 
 
 def test_real_planner_grid_same_pushes_per_cell(tmp_path, tiny_checkpoint, capsys):
-    spec = f"trials: 2\nseed: 5\ngrid: {{actions_per_plan: [2, 4], flow_steps: [1]}}\nmethods: {{dynaflow: {tiny_checkpoint}}}\n"
+    spec = (f"trials: 2\nseed: 5\npush: {{start_time: [0.2, 0.4]}}\ngrid: {{actions_per_plan: [2, 4], flow_steps: [1]}}\n"
+            f"methods: {{dynaflow: {tiny_checkpoint}}}\n")
     (tmp_path / "mc.yaml").write_text(spec)
     rc = main(["montecarlo", str(REPO_ROOT / "scenarios" / "push_recovery.yaml"), "--spec", str(tmp_path / "mc.yaml"),
                "--out", str(tmp_path / "out"), "--set", "duration=0.6", "--no-progress"])
@@ -287,3 +288,11 @@ def test_ray_task_finds_or_unpacks_the_shipped_checkpoint(tmp_path, monkeypatch)
     assert fetched == ["ref"] and local == str(tmp_path / "cache" / digest)
     assert {p.name: p.read_bytes() for p in Path(local).iterdir() if p.name != ".complete"} == files
     assert ray_backend._local_checkpoint(Store, elsewhere, digest, ["ref"]) == local and fetched == ["ref"]  # cached
+
+
+def test_a_push_after_the_scenario_ends_is_refused(tmp_path, capsys):
+    spec, _ = _files(tmp_path, "push: {start_time: [1.5, 2.0]}\n")
+    rc = main(["montecarlo", str(spec), "--spec", str(tmp_path / "mc.yaml"), "--out", str(tmp_path / "out"), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "push.start_time: expected a range within the scenario (duration 1 s)" in err
+    assert not (tmp_path / "out").exists()

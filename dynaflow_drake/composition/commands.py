@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_bytes_atomic
+from dynaflow_drake.io import check_output_folder, write_bytes_atomic
 from dynaflow_drake.robot.config import REPO_ROOT
 
 STAND_SCENARIO = REPO_ROOT / "scenarios" / "stand.yaml"
@@ -46,8 +46,8 @@ def _add_override_args(parser) -> None:
 
 def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
     """The scenario of `dynaflow run`, checked as far as it can be before anything is built or started: schema
-    and values, then every file it names (robot model, initial-state dataset, planner checkpoint manifest) and
-    the hardware settings. Raises UserInputError naming the file and key."""
+    and values, then every file it names (robot model, initial-state dataset, the planner checkpoint whole: kind,
+    method, weights against their hashes) and the hardware settings. Raises UserInputError naming the file and key."""
     from dynaflow_drake.composition import scenario as sc  # pydrake: only for this command
     from dynaflow_drake.composition.station import initial_state  # pydrake: only for this command
 
@@ -68,10 +68,10 @@ def load_runnable(scenario_path: Path, overrides=(), scenario_text=None):
 
 
 def _check_checkpoint(path: Path) -> None:
-    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: only for this command
+    from dynaflow_drake.flow.planner import check_planner_checkpoint  # JAX/flax: only for this command
 
     try:
-        read_manifest(path)
+        check_planner_checkpoint(path)
     except UserInputError as e:
         raise UserInputError(f"{CHECKPOINT_KEY}: {e}") from None
 
@@ -86,6 +86,7 @@ def run_scenario(scenario_path: Path, out: Path, overrides=(), scenario_text=Non
     from dynaflow_drake.systems.visualization import make_meshcat  # pydrake: only for this command
 
     scenario = load_runnable(scenario_path, overrides, scenario_text)
+    check_output_folder(out)
     meshcat = None
     if meshcat_live:
         meshcat = make_meshcat(meshcat_host or scenario.visualization.host, meshcat_port or scenario.visualization.port)

@@ -529,9 +529,13 @@ def validate_disturbances(scenario: Scenario, need) -> None:
     for i, d in enumerate(scenario.disturbances):
         key = f"disturbances[{i}]"
         check_disturbance(d, key, need)
-        if isinstance(d, (Push, RandomPush)):
-            need(max(_as_list(d.start_time)) < scenario.duration, f"{key}.start_time",
+        if isinstance(d, Push):
+            need(d.start_time < scenario.duration, f"{key}.start_time",
                  f"a time before the scenario's end (duration {scenario.duration:g} s): a later push is never applied",
+                 d.start_time)
+        elif isinstance(d, RandomPush):
+            need(d.start_time[1] <= scenario.duration, f"{key}.start_time",
+                 f"a range within the scenario (duration {scenario.duration:g} s): a later push is never applied",
                  d.start_time)
         kind = DISTURBANCE_KINDS.get(type(d))
         if kind is None:

@@ -22,6 +22,7 @@ from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
 
 FORMAT_VERSION = 1
+FLOW_KIND = "dynaflow_flow_model"  # manifest `kind` of a flow model (the inverse-dynamics baseline has its own)
 MANIFEST = "checkpoint.json"
 WEIGHTS = "weights.msgpack"  # {"ema_params": ...}: what a planner needs
 TRAIN_STATE = "train_state.msgpack"  # {"params", "ema_params", "opt_state"}: what --resume needs
@@ -81,6 +82,8 @@ def read_manifest(path: Path) -> dict:
         meta = json.loads(manifest.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise UserInputError(f"{manifest}: corrupted manifest ({e})") from None
+    if not isinstance(meta, dict):
+        raise UserInputError(f"{manifest}: corrupted manifest (expected a JSON object, got {type(meta).__name__})")
     if meta.get("format_version") != FORMAT_VERSION:
         raise UserInputError(f"{manifest}: format_version {meta.get('format_version')!r}, expected {FORMAT_VERSION}")
     for key in ("train_config", "conventions", "model_hash", "state_normalizer", "cond_normalizer", "step", "files"):

@@ -17,7 +17,8 @@ import numpy as np
 
 from dynaflow_drake.data.conditioning import COND_DIM
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.flow.checkpoint import Checkpoint, check_params_match, load_checkpoint
+from dynaflow_drake.config_schema import quote
+from dynaflow_drake.flow.checkpoint import FLOW_KIND, Checkpoint, check_params_match, load_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.model import FlowModel
 from dynaflow_drake.flow.normalizer import Standardizer
@@ -29,9 +30,16 @@ from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
 
+ACTION_METHODS = ("dynaflow", "sa")  # the methods whose plans carry actions (what a controller executes)
+
+
 def model_from_checkpoint(ckpt: Checkpoint) -> FlowModel:
-    """Rebuild the FlowModel a checkpoint was trained with; refuse one made for another robot model."""
+    """Rebuild the FlowModel a checkpoint was trained with; refuse one of another kind or made for another robot model."""
     meta = ckpt.meta
+    kind = meta.get("kind", FLOW_KIND)  # manifests from before the key are flow models
+    if kind != FLOW_KIND:
+        raise UserInputError(f"{ckpt.path}: a checkpoint of kind {quote(repr(kind))}, expected a DynaFlow flow model "
+                             f"(kind {FLOW_KIND!r}, made by `dynaflow train`)")
     robot = Go1Config.from_dict(meta["conventions"])
     if model_hash(robot) != meta["model_hash"]:
         raise UserInputError(f"{ckpt.path}: trained on a different Go1 model or conventions (model hash mismatch)")
@@ -40,6 +48,18 @@ def model_from_checkpoint(ckpt: Checkpoint) -> FlowModel:
     template = jax.eval_shape(model.init_params, jax.random.PRNGKey(0))
     check_params_match(ckpt.ema_params, template, str(ckpt.path))
     return model
+
+
+def check_planner_checkpoint(path: Path, methods: tuple = ACTION_METHODS) -> dict:
+    """The manifest of a planner checkpoint, checked whole before any work starts: every weight file against its
+    sha256, the weights decoded, its kind, robot model and parameter shapes (model_from_checkpoint), and that it
+    was trained with one of `methods`."""
+    ckpt = load_checkpoint(Path(path))
+    model_from_checkpoint(ckpt)
+    method = ckpt.meta["train_config"]["method"]
+    if method not in methods:
+        raise UserInputError(f"{path}: was trained as {method!r}, expected {' or '.join(map(repr, methods))}")
+    return ckpt.meta
 
 
 def check_planner_robot(planner_cfg: Go1Config, horizon: int, cfg: Go1Config, where: str) -> None:

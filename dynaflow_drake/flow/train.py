@@ -25,7 +25,7 @@ from dynaflow_drake.data.dataset import dataset_hash, load_dataset
 from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow import batches
-from dynaflow_drake.flow.checkpoint import MANIFEST, load_checkpoint, read_manifest, save_checkpoint
+from dynaflow_drake.flow.checkpoint import FLOW_KIND, MANIFEST, load_checkpoint, read_manifest, save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import count_params
 from dynaflow_drake.flow.model import FlowModel, command_error, tree_is_finite
@@ -159,7 +159,7 @@ class Trainer:
 
     def manifest(self, dataset_hash: str) -> dict:
         return {
-            "kind": "dynaflow_flow_model",
+            "kind": FLOW_KIND,
             "train_config": self.config.to_dict(),
             "conventions": self.model.robot.to_dict(),
             "model_hash": model_hash(self.model.robot),

@@ -10,7 +10,7 @@ from tqdm import tqdm
 
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.io import check_output_folder, write_bytes_atomic, write_json_atomic
 from dynaflow_drake.montecarlo import report
 from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray, run_ray
 from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, key_of, read_results, run_trials,
@@ -29,6 +29,7 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
     engine: what runs a Ray task's chunk (drake or batched); chunk: (point, trial) items per batch or Ray task
     (batched default: all of a config's; Ray + drake default: 4); address: a Ray cluster (None: a local one)."""
     scenario_path, out = Path(scenario_path), Path(out)
+    check_output_folder(out)
     scenario = sc.load_scenario(scenario_path, overrides=overrides)
     hold = isinstance(scenario.controller, sc.HoldPose)
     if not hold and not isinstance(scenario.controller, sc.DynaFlow):
@@ -51,6 +52,9 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
     cfg = sc.robot_config(scenario)
     spec = load_spec(spec_path, horizon=cfg.horizon, need_methods=not hold,
                      latency_ticks=0 if hold else scenario.controller.latency_ticks)
+    if spec.push["magnitude"][1] > 0 and spec.push["start_time"][1] > scenario.duration:
+        raise UserInputError(f"{spec_path}: push.start_time: expected a range within the scenario (duration "
+                             f"{scenario.duration:g} s): a later push is never applied, got {spec.push['start_time']}")
     if hold and spec.methods:
         raise UserInputError(f"{spec_path}: methods: a !HoldPose scenario has no planner; leave methods out")
     if hold and spec.latency_ticks is not None:
@@ -128,12 +132,11 @@ def _run_cells(spec, configs, points, scenario, out: Path, trials: int, chunk: i
 
 
 def _check_trained_method(path: Path, key: str, method: str) -> None:
-    """A method key must name the method its checkpoint was trained with (checkpoint.json train_config)."""
-    from dynaflow_drake.flow.checkpoint import read_manifest  # flax: only when a spec names checkpoints
+    """A method's checkpoint, checked whole before any trial (flow.planner.check_planner_checkpoint: kind, weights
+    against their hashes, shapes), must have been trained as that method."""
+    from dynaflow_drake.flow.planner import check_planner_checkpoint  # JAX/flax: only when a spec names checkpoints
 
     try:
-        trained = read_manifest(path)["train_config"]["method"]
+        check_planner_checkpoint(path, methods=(method,))
     except UserInputError as e:
         raise UserInputError(f"{key}: {e}") from None
-    if trained != method:
-        raise UserInputError(f"{key}: {path} was trained as {trained!r}, expected {method!r}")

@@ -20,7 +20,7 @@ from pydrake.common.yaml import yaml_load_data
 
 from dynaflow_drake import yaml_input
 from dynaflow_drake.composition import scenario as sc
-from dynaflow_drake.config_schema import PLAIN, SEED, AtLeast, Range, check, describe
+from dynaflow_drake.config_schema import PLAIN, SEED, AtLeast, Range, check, describe, quote
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import GO1
 from dynaflow_drake.systems.disturbances import PushSpec, sample_push
@@ -201,9 +201,9 @@ def parse_spec(raw, source: str, horizon: int = GO1.horizon, need_methods: bool 
     methods = f.methods or {}
     for name, ck in methods.items():
         if name not in METHODS:
-            fail(f"methods.{name}", f"unknown method (expected one of {list(METHODS)})")
+            fail(f"methods.{quote(name)}", f"unknown method (expected one of {list(METHODS)})")
         if not ck:
-            fail(f"methods.{name}", f"expected a checkpoint path, got {describe(ck)}")
+            fail(f"methods.{quote(name)}", f"expected a checkpoint path, got {describe(ck)}")
     if need_methods and not methods:
         fail("methods", f"expected at least one of {list(METHODS)} with a checkpoint path")
     disturbances = tuple(sc.parse_disturbance(d, source, f"disturbances[{i}]") for i, d in enumerate(f.disturbances or ()))
@@ -215,7 +215,7 @@ def _sweeps(v: dict, source: str, fail) -> tuple:
     """sweeps: {name: {disturbance: !Entry {...}, <field>: [values]}}: one numeric field swept per curve."""
     out = []
     for name, s in v.items():
-        key = f"sweeps.{name}"
+        key = f"sweeps.{quote(name)}"
         if "disturbance" not in s or len(s) != 2:
             fail(key, "expected a mapping {disturbance: !Entry {...}, <field>: [values]} (one swept field)")
         if "=" in str(name) or not str(name):
