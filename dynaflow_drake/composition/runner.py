@@ -1,4 +1,10 @@
-"""Run a built diagram (see station.build_diagram), summarize it, and write a run's outputs atomically."""
+"""Run a built diagram (see station.build_diagram), summarize it, and write a run's outputs atomically.
+
+Divergence is a failure: a non-finite state (the MuJoCo plant makes its state NaN on a step MuJoCo warns
+about, physics.instability) stops the run at the next progress chunk, the logs end at the last finite tick,
+and summary.json says `"survived": false, "failure": "physics diverged at t = ..."`; MuJoCo's messages go
+to the run's folder (mujoco_log.txt), never to the current directory.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +20,7 @@ from tqdm import tqdm
 from dynaflow_drake.hardware.report import hardware_summary
 from dynaflow_drake.hardware.station import hardware_simulator_config
 from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.physics import instability
 from dynaflow_drake.robot import failure
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.systems import visualization as vis
@@ -33,6 +40,8 @@ class RunResult:
     stopped_early: bool
     planner_status: dict[str, int] | None
     html: str | None
+    diverged_at: float | None = None  # the time of the step that gave a non-finite state (the run's last finite state)
+    physics_messages: list[str] = dataclasses.field(default_factory=list)  # MuJoCo's warnings during the run
 
     def states(self, channel: str = "true_state") -> tuple[np.ndarray, np.ndarray]:
         """Times (N+1,) and states (N+1, 37) at every tick and at the end (channel falls back to state_estimated)."""
@@ -60,6 +69,7 @@ def simulate(built, duration: float | None = None, progress: bool = True, live: 
     if recording:
         vis.start_recording(built.meshcat, scenario.visualization.publish_period or built.cfg.control_dt, live)
     context = sim.get_context()
+    instability.take_messages()  # drop those of earlier work in this process
     t0 = time.perf_counter()
     try:
         stopped = _advance(sim, built, duration, progress)
@@ -72,12 +82,32 @@ def simulate(built, duration: float | None = None, progress: bool = True, live: 
         values = built.planner_system.GetOutputPort("status").Eval(built.planner_system.GetMyContextFromRoot(context))
         status = {name: int(v) for name, v in zip(STATUS, values)}
     logs, final = built.logger.logs(context), built.logger.current(context)
+    logs, final, sim_time, diverged_at = _cut_at_divergence(logs, final, context.get_time(), _state_channel(logs))
     html = None
     if recording:
-        channel = "true_state" if "true_state" in logs else "state_estimated"
+        channel = _state_channel(logs)
         vis.frame_camera(built.meshcat, np.vstack([logs[channel], final[channel][None]])[:, S.BASE_POS])
         html = vis.finish_recording(built.meshcat)
-    return RunResult(logs, final, context.get_time(), wall, stopped, status, html)
+    return RunResult(logs, final, sim_time, wall, stopped or diverged_at is not None, status, html, diverged_at,
+                     instability.take_messages())
+
+
+def _state_channel(logs: dict) -> str:
+    return "true_state" if "true_state" in logs else "state_estimated"
+
+
+def _cut_at_divergence(logs: dict, final: dict, sim_time: float, channel: str):
+    """(logs, final, sim_time, diverged_at): unchanged if every state is finite, else ending at the last finite
+    state (its row becomes `final`), whose step diverged: diverged_at is its time."""
+    states = np.vstack([logs[channel], final[channel][None]])
+    bad = ~np.isfinite(states).all(axis=1)
+    if not bad.any():
+        return logs, final, sim_time, None
+    c = int(np.argmax(bad))  # >= 1: the initial state is finite
+    times = np.append(logs["time"], sim_time)
+    rows = {k: np.vstack([v, final[k][None]]) for k, v in logs.items() if k != "time"}
+    cut = {"time": times[: c - 1], **{k: v[: c - 1] for k, v in rows.items()}}
+    return cut, {k: v[c - 1] for k, v in rows.items()}, float(times[c - 1]), float(times[c - 1])
 
 
 def _advance(sim, built, duration: float, progress: bool) -> bool:
@@ -91,7 +121,10 @@ def _advance(sim, built, duration: float, progress: bool) -> bool:
         for target in np.linspace(0.0, duration, PROGRESS_STEPS + 1)[1:]:
             sim.AdvanceTo(float(target))
             bar.update(float(target) - bar.n)
-            if built.scenario.stop_on_failure and S.failed(np.asarray(state_port.Eval(station_context)), height, up_z):
+            x = np.asarray(state_port.Eval(station_context))
+            if not np.isfinite(x).all():  # diverged: nothing after this is physics
+                return True
+            if built.scenario.stop_on_failure and S.failed(x, height, up_z):
                 return True
     return False
 
@@ -106,6 +139,15 @@ def summarize(built, result: RunResult) -> dict:
     times, X = result.states()
     height, up_z = failure_limits(built)
     failed = S.failed(X, height, up_z)
+    if result.diverged_at is not None:
+        fall_time, reason = result.diverged_at, f"physics diverged at t = {result.diverged_at:.3f} s"
+    elif failed.any():
+        k = int(np.argmax(failed))
+        fall_time = float(times[k])
+        reason = (f"base height {X[k, 2]:.3f} m < {height:g} m at t = {fall_time:.3f} s" if X[k, 2] < height else
+                  f"base tilted (up-z {float(S.base_up_z(X[k])):.2f} < {up_z:g}) at t = {fall_time:.3f} s")
+    else:
+        fall_time = reason = None
     yaw0 = float(S.yaw(X[0]))
     rot = np.array([[np.cos(yaw0), np.sin(yaw0)], [-np.sin(yaw0), np.cos(yaw0)]])
     rel = (X[:, :2] - X[0, :2]) @ rot.T  # [forward, lateral] in the start frame
@@ -117,14 +159,15 @@ def summarize(built, result: RunResult) -> dict:
     summary = {
         "scenario": scenario.description,
         "controller": type(scenario.controller).__name__,
-        "survived": bool(not failed.any()),
-        "fall_time": float(times[np.argmax(failed)]) if failed.any() else None,
+        "survived": reason is None,
+        "fall_time": fall_time,
+        "failure": reason,
         "stopped_early": result.stopped_early,
         "duration": duration,
         "requested_duration": scenario.duration,
         "distance": float(rel[-1, 0]),
         "lateral_deviation": float(np.abs(rel[:, 1]).max()),
-        "mean_forward_speed": float(rel[-1, 0] / duration) if duration > 0 else 0.0,
+        "mean_forward_speed": float(rel[-1, 0] / duration) if duration > 0 else 0.0,  # finite: the logs end before a divergence
         "commanded_forward_speed": float(command[:, 1].mean()) if len(command) else 0.0,
         "forward_speed_rmse": float(np.sqrt(np.mean((v_body - command[:, 1]) ** 2))) if len(command) else None,
         "base_height_min": float(X[:, 2].min()),
@@ -177,7 +220,8 @@ def _corridor_summary(rel: np.ndarray, length: float, width: float) -> dict:
 
 
 def write_outputs(out: Path, built, result: RunResult, summary: dict, scenario_yaml: str) -> dict[str, Path]:
-    """Write scenario.yaml, summary.json, log.npz, replay.html and plots.png (each atomically); return the paths."""
+    """Write scenario.yaml, summary.json, log.npz, replay.html, plots.png and MuJoCo's messages if there were any
+    (mujoco_log.txt), each atomically; return the paths."""
     from dynaflow_drake.composition.plots import plot_run  # matplotlib: only when plots are written
 
     out = Path(out)
@@ -190,6 +234,9 @@ def write_outputs(out: Path, built, result: RunResult, summary: dict, scenario_y
         files["replay"], blobs["replay"] = out / "replay.html", result.html.encode()
     if built.scenario.plots:
         files["plots"], blobs["plots"] = out / "plots.png", plot_run(built, result)
+    if result.physics_messages:
+        files["mujoco_log"] = out / "mujoco_log.txt"
+        blobs["mujoco_log"] = "".join(m + "\n" for m in result.physics_messages).encode()
     for key, data in blobs.items():
         write_bytes_atomic(files[key], data)
     write_json_atomic(files["summary"], summary)

@@ -306,7 +306,7 @@ def carry_metrics(source: Path, out: Path, up_to: int) -> None:
 
 
 def _write_metrics(path: Path, rows: list[dict]) -> None:
-    write_bytes_atomic(path, "".join(json.dumps(r) + "\n" for r in rows).encode())
+    write_bytes_atomic(path, "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows).encode())
 
 
 def plot_loss(rows: list[dict], path: Path) -> None:

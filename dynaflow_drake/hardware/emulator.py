@@ -32,6 +32,7 @@ from dynaflow_drake.hardware import codec
 from dynaflow_drake.hardware.config import Go1Hardware
 from dynaflow_drake.hardware.timing import LoopTimer
 from dynaflow_drake.hardware.udp import GAP_CYCLES, RECV_BYTES
+from dynaflow_drake.physics import instability
 from dynaflow_drake.physics.model import foot_contact_forces, foot_geom_ids, keyframe_state, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
@@ -74,6 +75,7 @@ class EmulatedGo1:
         self._d.qpos[:], self._d.qvel[:] = x0[: S.NQ], x0[S.NQ :]
         mujoco.mj_forward(m, self._d)
         self._accel = -m.opt.gravity.copy()  # specific force at rest, world frame
+        self.physics_warnings = 0
         self._ddq = np.zeros(NUM_JOINTS)
         self.apply(codec.LowCmd())  # InitCmdData: no position or velocity loop, no torque
 
@@ -99,10 +101,10 @@ class EmulatedGo1:
         self._d.ctrl[:] = kp * np.where(pos, cmd.q[j], 0.0) + kd * np.where(vel, cmd.dq[j], 0.0) + np.where(servo, cmd.tau[j], 0.0)
 
     def step(self) -> None:
-        """One physics step."""
+        """One physics step (`physics_warnings` counts the steps on which MuJoCo warned: physics.instability)."""
         d = self._d
         v_before, dq_before = d.qvel[:3].copy(), d.qvel[6:].copy()
-        mujoco.mj_step(self._m, d)
+        self.physics_warnings += bool(instability.step(self._m, d))
         dt = self._m.opt.timestep
         self._accel = (d.qvel[:3] - v_before) / dt - self._m.opt.gravity
         self._ddq = (d.qvel[6:] - dq_before) / dt
@@ -230,7 +232,8 @@ class Emulator:
     def _stats(self, trace: list, min_height: float, min_up: float) -> dict:
         timing = self.timer.summary()
         period = timing["period_ms"].get("mean")
-        return {"rate_hz_target": self.ecfg.rate_hz, **self.counters, "sim_time_s": self.robot.time,
+        return {"rate_hz_target": self.ecfg.rate_hz, **self.counters, "physics_warnings": self.robot.physics_warnings,
+                "sim_time_s": self.robot.time,
                 "achieved_rate_hz": round(1e3 / period, 1) if period else None, "timing": timing,
                 "min_base_height_m": min_height, "min_up_z": min_up, "final_state": self.robot.state.tolist(),
                 "trace": [[round(t, 4), round(z, 4), round(u, 4)] for t, z, u in trace]}

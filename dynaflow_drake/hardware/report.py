@@ -11,7 +11,7 @@ PHASES = ("stand_up", "hold", "walk", "sit_down")
 
 
 def hardware_summary(built, result) -> dict:
-    """Fields that replace or join the runner's summary: `survived` and `fall_time` of the walk phase,
+    """Fields that replace or join the runner's summary: `survived`, `fall_time` and `failure` of the walk phase,
     `phases` (per phase: its span in context time and the estimated base height; the walk also its speed),
     and `link` (mode, scheduling, loop timing, counters, fault events). Call after the station is closed."""
     link = built.station.interface.link_report()
@@ -35,8 +35,11 @@ def hardware_summary(built, result) -> dict:
     walk = phases.get("walk", {})
     if walk.get("samples"):
         walk |= _walk_figures(times, X, failed, result.logs["command"], starts["walk"])
-    return {"survived": (not walk["failed"]) if "failed" in walk else None, "fall_time": walk.get("fall_time"),
-            "phases": phases, "link": link}
+    survived = (not walk["failed"]) if "failed" in walk else None
+    fall = walk.get("fall_time")
+    failure = None if survived else ("no walk phase" if survived is None else
+                                     f"fell in the walk phase at t = {fall:.3f} s" if fall is not None else "fell in the walk phase")
+    return {"survived": survived, "fall_time": fall, "failure": failure, "phases": phases, "link": link}
 
 
 def _walk_figures(times, X, failed, command, start: float) -> dict:

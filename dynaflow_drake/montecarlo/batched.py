@@ -63,6 +63,7 @@ class Rollout:
     fall_time: list
     base_height_min: np.ndarray
     distance: np.ndarray
+    failure: list  # per trial: None, or why it failed (a fall, or "physics diverged at t = ...")
 
 
 def check_scenario(scenario: sc.Scenario) -> None:
@@ -234,19 +235,34 @@ def rollout_trials(trials: list[sc.Scenario], desc: str = "trials", progress: bo
         applied = U[:, k] if link is None else link.step(k, U[:, k])
         x = X[:, k + 1] = np.asarray(step(x, applied, force[:, k].astype(np.float32)))
         if k + 1 in checks:
-            new = ~stopped & S.failed(x, height, up_z)
+            new = ~stopped & (S.failed(x, height, up_z) | ~np.isfinite(x).all(axis=-1))
             stop[new], t_end[new] = k + 1, checks[k + 1]
             stopped |= new
             if stopped.all():
                 break
     X, U = X[:, : k + 2], U[:, : k + 1]
-    failed = S.failed(X, height, up_z)
+    return Rollout(X, U, *judge(X, stop, t_end, dt, height, up_z))
+
+
+def judge(X: np.ndarray, stop: np.ndarray, t_end: np.ndarray, dt: float, height: float, up_z: float) -> tuple:
+    """Each trial's (survived, fall_time, base_height_min, distance, failure) from its states X (B, K+1, 37) up to
+    tick stop[b] (t_end[b]: when it stopped), as the Drake path judges them; a non-finite state (MJX's physics
+    diverged) is a failure, and the figures come from the finite states before it."""
+    B = len(X)
+    finite = np.isfinite(X).all(axis=-1)  # MJX's state turns NaN when its physics diverges, and stays so
+    fell = S.failed(X, height, up_z)  # False for a NaN state
+    failed = fell | ~finite
     survived = np.array([not failed[b, : stop[b] + 1].any() for b in range(B)])
-    fall = [None if survived[b] else min(int(np.argmax(failed[b])) * dt, float(t_end[b])) for b in range(B)]
-    hmin = np.array([X[b, : stop[b] + 1, 2].min() for b in range(B)], dtype=float)
-    last = np.minimum(stop, X.shape[1] - 1)
+    first_bad = np.where(finite.all(axis=1), X.shape[1], np.argmin(finite, axis=1))
+    diverged = (first_bad <= stop) & (first_bad < np.where(fell.any(axis=1), np.argmax(fell, axis=1), X.shape[1]))
+    fall = [None if survived[b] else float((first_bad[b] - 1) * dt) if diverged[b] else min(int(np.argmax(failed[b])) * dt, float(t_end[b]))
+            for b in range(B)]  # a divergence: the time of the step that gave the first non-finite state, as on Drake
+    failure = [None if survived[b] else f"physics diverged at t = {fall[b]:.3f} s" if diverged[b] else f"fell at t = {fall[b]:.3f} s"
+               for b in range(B)]
+    last = np.minimum(np.minimum(stop, X.shape[1] - 1), first_bad - 1)  # the last finite state judged
+    hmin = np.array([X[b, : last[b] + 1, 2].min() for b in range(B)], dtype=float)
     distance = (X[np.arange(B), last, 0] - X[:, 0, 0]).astype(float)  # along +x: the start heading of the keyframe
-    return Rollout(X, U, survived, fall, hmin, distance)
+    return survived, fall, hmin, distance, failure
 
 
 def _planner_input_and_link(realized: list[Disturbances], seeds: list[int], x0: np.ndarray):
@@ -274,4 +290,4 @@ def run_chunk(scenario: sc.Scenario, spec: Spec, config: Config, items: list[tup
     r = rollout_trials(trials, f"{config.method} {config.cell}", progress)
     wall = (time.perf_counter() - t0) / len(items)
     return [make_record(config, p, i, spec.draw_push(i), spec.trial_seed(i), r.survived[b], r.fall_time[b],
-                        r.base_height_min[b], r.distance[b], wall, BACKEND) for b, (p, i) in enumerate(items)]
+                        r.base_height_min[b], r.distance[b], wall, BACKEND, r.failure[b]) for b, (p, i) in enumerate(items)]

@@ -64,7 +64,7 @@ def read_results(path: Path) -> list[dict]:
 
 def append_results(f, records: list[dict]) -> None:
     """Append records to the open results.jsonl `f` and sync, so a killed run keeps every finished trial."""
-    f.write("".join(json.dumps(r) + "\n" for r in records))
+    f.write("".join(json.dumps(r, allow_nan=False) + "\n" for r in records))  # JSON has no NaN: none is ever written
     f.flush()
     os.fsync(f.fileno())
 
@@ -115,14 +115,16 @@ def trial_scenario(scenario, config: Config, push: PushSpec | None, seed: int, e
 
 
 def make_record(config: Config, point: Point, i: int, push: PushSpec, seed: int, survived, fall_time, base_height_min,
-                distance, wall_s: float, backend: str | None = None) -> dict:
-    """One results.jsonl record (`backend` only for the batched engine's)."""
+                distance, wall_s: float, backend: str | None = None, failure: str | None = None) -> dict:
+    """One results.jsonl record (`backend` only for the batched engine's; `failure`: why a trial failed, where known)."""
     r = {"method": config.method, "cell": config.cell, "point": point.label, "trial": i, "config": dataclasses.asdict(config),
          "seed": seed, "push": push._asdict()}
     if point.sweep is not None:
         r.update(sweep=point.sweep, value=point.value)
     r.update(survived=bool(survived), fall_time=fall_time, base_height_min=float(base_height_min), distance=float(distance),
              wall_s=wall_s)
+    if failure is not None:
+        r["failure"] = failure
     if backend is not None:
         r["backend"] = backend
     return r
@@ -169,7 +171,7 @@ def drake_trial(scenario, spec: Spec, config: Config, point: Point, i: int, plan
     result = simulate(built, progress=False)
     s = summarize(built, result)
     return make_record(config, point, i, push, seed, s["survived"], s["fall_time"], s["base_height_min"], s["distance"],
-                       result.wall_s)
+                       result.wall_s, failure=s["failure"])
 
 
 def run_trials(spec: Spec, configs: list[Config], points: list[Point], scenario_text: str, out: Path, trials: int,

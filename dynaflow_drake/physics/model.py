@@ -10,11 +10,14 @@ import mujoco
 import numpy as np
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.physics import instability
 from dynaflow_drake.robot.config import Go1Config
 
 
 def load_model(cfg: Go1Config) -> mujoco.MjModel:
-    """MjModel of cfg.model_path with timestep, PD gains and torque limits taken from cfg."""
+    """MjModel of cfg.model_path with timestep, PD gains and torque limits taken from cfg. MuJoCo's warnings go to
+    memory from then on (physics.instability), not to the console and MUJOCO_LOG.TXT."""
+    instability.install()
     return _load_cached(cfg).__copy__()
 
 

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.physics import instability
 from dynaflow_drake.physics.model import load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
@@ -27,12 +28,16 @@ class MujocoRollout:
         self.data = mujoco.MjData(self.model)
 
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One control step (substeps physics steps) from state x (37,) with action u (12,)."""
+        """One control step (substeps physics steps) from state x (37,) with action u (12,); NaN (as MJX gives) from
+        a non-finite x or a step on which MuJoCo warns (it would reset to qpos0: physics.instability)."""
+        if not np.all(np.isfinite(x)):
+            return np.full(S.STATE_DIM, np.nan)
         m, d = self.model, self.data
         d.qpos[:] = x[: S.NQ]
         d.qvel[:] = x[S.NQ :]
         d.ctrl[:] = self.cfg.action_to_target(np.asarray(u, dtype=np.float64))
-        mujoco.mj_step(m, d, nstep=self.cfg.substeps)
+        if instability.step(m, d, self.cfg.substeps):
+            return np.full(S.STATE_DIM, np.nan)
         return np.concatenate([d.qpos, d.qvel])
 
     def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:

@@ -4,8 +4,10 @@ The simulator state lives in Drake discrete state: [x (37) | tau (12) | accel (3
 where x = qpos||qvel is the full MuJoCo state (warm start is off, so nothing else carries
 over between steps) and the rest are the measurements of the last tick. One periodic
 discrete update per control_dt runs cfg.substeps MuJoCo steps of the motor PD law
-tau = clip(kp (q* - q) + kd (dq* - dq) + tau_ff). Every output depends on discrete state
-only, so the plant has no direct feedthrough.
+tau = clip(kp (q* - q) + kd (dq* - dq) + tau_ff). A step on which MuJoCo warns (a NaN or huge
+acceleration, position or velocity: physics.instability) makes the state NaN, and it stays NaN: the
+runner ends the run as diverged. Every output depends on discrete state only, so the plant has no
+direct feedthrough.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import mujoco
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from dynaflow_drake.physics import instability
 from dynaflow_drake.physics.model import body_id, foot_contact_forces, foot_geom_ids, keyframe_state, load_model
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
@@ -85,6 +88,8 @@ class MujocoGo1Plant(LeafSystem):
         m, d = self._m, self._d
         xd = context.get_discrete_state(self._xd).get_value()
         x = xd[: S.STATE_DIM]
+        if not np.all(np.isfinite(x)):  # diverged: stays so (the runner ends the run)
+            return
         q_t, dq_t, kp, kd, tau = np.split(self._command(context), 5)
         d.time = context.get_time()
         d.qpos[:] = x[: S.NQ]
@@ -98,10 +103,12 @@ class MujocoGo1Plant(LeafSystem):
             d.xfrc_applied[self._trunk, :3] = w[3:]
             d.xfrc_applied[self._trunk, 3:] = w[:3]
         v_before = d.qvel[:3].copy()
-        mujoco.mj_step(m, d, nstep=self.cfg.substeps)
+        warnings = instability.step(m, d, self.cfg.substeps)
         accel_world = (d.qvel[:3] - v_before) / self.cfg.control_dt - GRAVITY
         out = np.empty_like(xd)
         out[: S.NQ], out[S.NQ : S.STATE_DIM] = d.qpos, d.qvel
+        if warnings:  # MuJoCo reset the simulation to qpos0: the state is lost, not the robot standing again
+            out[: S.STATE_DIM] = np.nan
         out[_TAU] = d.actuator_force
         out[_ACC] = _rotate_to_body(d.qpos[3:7], accel_world)
         out[_FOOT] = foot_contact_forces(m, d, self._feet)
