@@ -287,3 +287,23 @@ def test_an_error_quoting_a_huge_key_is_one_bounded_line(tmp_path, capsys, nothi
     path.write_text("? " + "k" * 500_000 + "\n: 1\n")  # an explicit key: YAML limits implicit ones to 1024 characters
     line = _one_line_error(["run", str(path), "--out", str(tmp_path / "out")], capsys)
     assert len(line) < 400 and "(500,000 characters): unknown key" in line, line[:400]
+
+
+# -------------------------------------------------------------------------------------- value-level fuzz
+
+VALUE_FUZZ_CASES, VALUE_FUZZ_BUDGET_S = 600, 25.0  # as many as fit the budget (~250 on the 2-core machine)
+
+
+def test_value_fuzz_of_every_shipped_file_is_refused_in_one_line_or_accepted(tmp_path):
+    """Mutated values of every shipped scenario, spec and training config through `dynaflow run / montecarlo / train`
+    up to where the work starts (tests/value_fuzz.py; `python benchmarks/value_fuzz.py` also runs the work)."""
+    import value_fuzz
+
+    outcomes = value_fuzz.run(VALUE_FUZZ_CASES, seed=33, root=tmp_path, budget_s=VALUE_FUZZ_BUDGET_S)
+    summary = value_fuzz.tally(outcomes)
+    print(f"value fuzz: {summary}")
+    bad = [o for o in outcomes if o.result not in ("refused", "accepted")]
+    assert not bad, bad[:5]
+    assert summary["cases"] >= 60 and summary["files"] == {}  # nothing is written before the work starts
+    for kind, counts in summary["by_kind"].items():
+        assert counts.get("refused", 0) > 0.5 * sum(counts.values()) and counts.get("accepted", 0) > 0, (kind, counts)

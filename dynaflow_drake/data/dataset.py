@@ -154,7 +154,7 @@ def read_npz(path: Path, what: str = "dataset") -> dict[str, np.ndarray]:
     missing file, a file of another format and a broken archive."""
     path = Path(path)
     if not path.is_file():
-        raise UserInputError(f"{path}: no such {what} file")
+        raise UserInputError(f"{path}: " + (f"not a {what} file (a folder or a device)" if path.exists() else f"no such {what} file"))
     with open(path, "rb") as f:
         head = f.read(4)
     if head not in ZIP_MAGIC:

@@ -17,6 +17,7 @@ from dynaflow_drake.flow.methods import Method
 from dynaflow_drake.robot import state as S
 
 NETWORK_DTYPES = ("float32", "bfloat16")
+WEIGHT = Range(0.0, 1e4)  # a loss weight: a larger one overflows the float32 loss
 
 
 @dataclasses.dataclass(frozen=True)
@@ -34,8 +35,8 @@ class TrainConfig:
     seed: Annotated[int, SEED] = 0
     held_out_fraction: Annotated[float, Range(0.0, 1.0, open="hi")] = 0.1
     warmup_steps: Annotated[int, NON_NEGATIVE] = 0  # linear learning-rate warm-up from 0
-    state_weights: typing.Dict[str, Annotated[float, NON_NEGATIVE]] = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
-    time_weights: typing.Tuple[Annotated[float, NON_NEGATIVE], ...] = ()  # empty: uniform over the horizon
+    state_weights: typing.Dict[str, Annotated[float, WEIGHT]] = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
+    time_weights: typing.Tuple[Annotated[float, WEIGHT], ...] = ()  # empty: uniform over the horizon
     flow_time_power: Annotated[float, Range(0.0, 100.0, open="lo")] = 1.0  # t = u ** p, u ~ U(0, 1): p > 1 puts more training at t near 0 (1-step sampling)
     state_std_floor: Annotated[float, POSITIVE] = 0.01  # the state normalizer's minimum std (raw units)
     command_error_input: bool = False  # also feed the network (command − body velocity), normalized
