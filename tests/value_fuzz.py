@@ -264,6 +264,7 @@ class Harness:
     @contextlib.contextmanager
     def patches(self, stage: str):
         from dynaflow_drake.composition import runner as comp_runner
+        from dynaflow_drake.composition import scenario as sc
         from dynaflow_drake.composition import station
         from dynaflow_drake.flow import train
         from dynaflow_drake.montecarlo import run as mc_run
@@ -273,10 +274,15 @@ class Harness:
                  (mc_run, "run_trials"), (mc_run, "_run_cells"), (mc_runner, "simulate"), (train, "run_loop"),
                  (train.Trainer, "create")]
         old = [(m, n, vars(m)[n]) for m, n in saved]  # the classmethod itself, not a bound one
-        simulate, load = comp_runner.simulate, station.load_scenario_planner
+        simulate, load, build = comp_runner.simulate, station.load_scenario_planner, station.build_diagram
 
         def reached(*args, **kwargs):
             raise Reached
+
+        def simulated(scenario, *args, **kwargs):  # a hardware robot is not here to run against
+            if not isinstance(scenario.robot, (sc.MujocoGo1, sc.DrakeGo1)):
+                raise Reached
+            return build(scenario, *args, **kwargs)
 
         def bounded(built, duration=None, **kwargs):
             return simulate(built, min(built.scenario.duration, RUN_SECONDS), **kwargs)
@@ -288,8 +294,6 @@ class Harness:
             return self._planners[key]
 
         def serial_trials(spec, configs, points, scenario_text, out, trials, workers, progress=True):
-            from dynaflow_drake.composition import scenario as sc
-
             out.mkdir(parents=True, exist_ok=True)
             mc_runner.check_meta(out, spec, scenario_text)
             scenario, planners, records = sc.load_scenario(scenario_text=scenario_text), {}, []
@@ -306,6 +310,7 @@ class Harness:
                 for m, n in ((station, "build_diagram"), (mc_run, "run_trials"), (mc_run, "_run_cells"), (train.Trainer, "create")):
                     setattr(m, n, reached)
             else:
+                station.build_diagram = simulated
                 station.load_scenario_planner = cached_planner
                 comp_runner.simulate = mc_runner.simulate = bounded
                 mc_run.run_trials = serial_trials

@@ -34,7 +34,10 @@ def register(subparsers, bench) -> None:
     hw.add_argument("--emulator-seconds", type=float, default=10.0)
     hw.add_argument("--load", type=int, default=None, metavar="N",
                     help="instead: run scenarios/hardware_trot.yaml against the emulator while N CPU-hog processes run")
-    hw.add_argument("--seconds", type=float, default=60.0, help="with --load: length of the run (default 60)")
+    hw.add_argument("--faults", action="store_true",
+                    help="run scenarios/hardware_trot.yaml through a fault proxy, once per network fault (loss, outage, "
+                         "duplicates, reordering, corrupt CRCs), and judge each by its rule (hardware/fault_matrix.py)")
+    hw.add_argument("--seconds", type=float, default=60.0, help="with --load or --faults: length of a run (default 60)")
     hw.add_argument("--link", choices=("process", "thread"), default="process", help="with --load: robot.link of the run")
     hw.add_argument("--out", type=Path, help="also write the figures (JSON) here")
     hw.set_defaults(func=_bench)
@@ -72,16 +75,21 @@ def _interrupt(signum, frame):
 
 def _bench(args) -> int:
     from dynaflow_drake.hardware.bench import run  # not at CLI startup: only for this command
+    from dynaflow_drake.hardware.fault_matrix import bench_faults  # not at CLI startup: only for this command
     from dynaflow_drake.hardware.load_test import bench_load  # not at CLI startup: only for this command
 
     if args.packets < 1 or args.watchdog_trials < 1 or args.emulator_seconds <= 0 or args.seconds <= 0 or (args.load or 0) < 0:
         raise UserInputError("dynaflow bench hardware: expected --packets >= 1, --watchdog-trials >= 1, --emulator-seconds > 0, "
                              "--load >= 0, --seconds > 0")
+    if args.load is not None and args.faults:
+        raise UserInputError("dynaflow bench hardware: --load and --faults are separate runs; pass one of them")
     if args.load is not None:
         figures = bench_load(args.load, args.seconds, args.link)
+    elif args.faults:
+        figures = bench_faults(args.seconds, outage_at=args.seconds / 2)
     else:
         figures = run(args.packets, args.watchdog_trials, args.emulator_seconds)
     if args.out:
         write_json_atomic(args.out, figures)
     print(json.dumps(figures, indent=2), file=sys.stdout)
-    return 0
+    return 1 if args.faults and not figures["passed"] else 0

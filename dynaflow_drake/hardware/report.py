@@ -37,9 +37,9 @@ def hardware_summary(built, result) -> dict:
         walk |= _walk_figures(times, X, failed, result.logs["command"], starts["walk"])
     survived = (not walk["failed"]) if "failed" in walk else None
     fall = walk.get("fall_time")
-    failure = None if survived else ("no walk phase" if survived is None else
-                                     f"fell in the walk phase at t = {fall:.3f} s" if fall is not None else "fell in the walk phase")
-    return {"survived": survived, "fall_time": fall, "failure": failure, "phases": phases, "link": link}
+    reason = None if survived else ("no walk phase" if survived is None else
+                                    f"fell in the walk phase at t = {fall:.3f} s" if fall is not None else "fell in the walk phase")
+    return {"survived": survived, "fall_time": fall, "failure": reason, "phases": phases, "link": link}
 
 
 def _walk_figures(times, X, failed, command, start: float) -> dict:

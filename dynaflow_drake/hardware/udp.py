@@ -7,12 +7,16 @@ writes the latest desired action (`set_command`) and takes the states received s
 look (`take_states`), so neither side blocks the other. `Go1Link.start()` runs the loop in a
 thread of the diagram's process (sharing its GIL); `link_process.ProcessLink` runs the same loop
 in a process of its own (the station's default). Waiting is a `select` on the socket until the
-next cycle's deadline, so state packets are taken (and timestamped for the watchdog) as they arrive.
+next cycle's deadline, so state packets are taken as they arrive; each is timestamped for the watchdog with the
+kernel's receive time (SO_TIMESTAMPNS, where the system has it), so a state that waited in the socket while
+the link was stopped is as old as it is, not fresh.
 
 Only `hw.local_ip:hw.local_port` is bound (one address; "auto" is the one routed to the robot),
 and a state packet counts only if it comes from `hw.robot_ip:hw.robot_port`, has the LowState length, CRC, head and level flag, and readings
 the sensors can produce (unit IMU quaternion, joint angles, speeds, gyro and accelerometer within
-the `plausible_*` bounds; NaN fails every bound). Everything else is dropped and counted.
+the `plausible_*` bounds; NaN fails every bound), and is not older than the last one used: its `tick` (the robot's
+clock, ms) is not behind the last accepted tick (a reordered or replayed packet is "stale"; an equal tick, a repeat
+of the same reading, is used). Everything else is dropped and counted.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import dataclasses
 import logging
 import select
 import socket
+import struct
 import sys
 import threading
 import time
@@ -40,7 +45,12 @@ NUM_JOINTS = 12
 STATE_QUEUE_SECONDS = 0.5  # states kept for the diagram between two looks
 GAP_CYCLES = 2  # a receive gap longer than this many cycles is counted (and put down to a side)
 RECV_BYTES = 2048  # larger than any Unitree packet, so oversized datagrams are seen (and rejected) whole
-REJECT_REASONS = ("source", "length", "crc", "header", "content")
+REJECT_REASONS = ("source", "length", "crc", "header", "content", "stale")
+TICK_WRAP = 1 << 32  # LowState.tick is a uint32 of milliseconds
+# The kernel's receive time of a datagram (CLOCK_REALTIME): Linux's SO_TIMESTAMPNS (<asm-generic/socket.h>;
+# Python's socket module does not name it) and its timespec of two longs.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
+_TIMESPEC = struct.Struct("@qq")
 COUNTERS = ("sent", "sent_damping", "send_errors", "recv_errors", "accepted", "dropped_states", "overruns", "loop_errors",
             *(f"rejected_{r}" for r in REJECT_REASONS))
 
@@ -85,6 +95,41 @@ def parse_state_packet(data: bytes, source, hw: Go1Hardware) -> tuple[codec.LowS
     return (s, None) if plausible else (None, "content")
 
 
+def enable_timestamps(sock: socket.socket) -> bool:
+    """Ask the kernel to stamp each datagram's receive time (SO_TIMESTAMPNS); False where it cannot."""
+    if SO_TIMESTAMPNS is None:
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def receive(sock: socket.socket, stamped: bool, now: float) -> tuple[bytes, tuple, float]:
+    """(data, source, arrival) of the next datagram (BlockingIOError if none): arrival is `now` minus how long it
+    waited in the socket (its kernel receive time; `now` itself without `stamped`)."""
+    if not stamped:
+        data, source = sock.recvfrom(RECV_BYTES)
+        return data, source, now
+    data, ancillary, _, source = sock.recvmsg(RECV_BYTES, socket.CMSG_SPACE(_TIMESPEC.size))
+    return data, source, now - _waited(ancillary)
+
+
+def _waited(ancillary) -> float:
+    """Seconds a datagram waited in the socket: now minus its kernel receive time (0 without a timestamp)."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            sec, nsec = _TIMESPEC.unpack(data[: _TIMESPEC.size])
+            return max(0.0, time.time() - (sec + 1e-9 * nsec))
+    return 0.0
+
+
+def is_older(tick: int, last: int) -> bool:
+    """Whether robot clock reading `tick` comes before `last` (uint32 milliseconds, wrapping)."""
+    return 0 < (last - tick) % TICK_WRAP < TICK_WRAP // 2
+
+
 def to_low_cmd(c: MotorCommand) -> codec.LowCmd:
     """A LowCmd with the 12 joint commands and the SDK's InitCmdData values in the unused slots."""
     cmd = codec.LowCmd()
@@ -113,6 +158,7 @@ class Go1Link:
         self._desired: Desired | None = None
         self._estop = False
         self._measured: Measured | None = None
+        self._last_tick: int | None = None  # of the last accepted state
         self._states: collections.deque = collections.deque(maxlen=max(1, round(STATE_QUEUE_SECONDS * hw.rate_hz)))
         self._first_state = threading.Event()
         self._stop = threading.Event()
@@ -124,6 +170,7 @@ class Go1Link:
         self.counters = collections.Counter({k: 0 for k in COUNTERS})
         self.last_report = Report(Phase.WAITING, self.safety.latched, 0, 0.0)
         self.sock: socket.socket | None = None
+        self._stamped = False
 
     # --- lifecycle -------------------------------------------------------------------------
     def open(self) -> None:
@@ -139,6 +186,7 @@ class Go1Link:
             raise UserInputError(f"robot.local_ip/robot.local_port: cannot bind {local_ip}:{self.hw.local_port} "
                                  f"({e.strerror}); expected an address of this computer on the robot's network") from None
         sock.setblocking(False)
+        self._stamped = enable_timestamps(sock)  # without: a state is timed from when the link reads it
         self.sock = sock
 
     @property
@@ -229,20 +277,23 @@ class Go1Link:
         """Read every datagram waiting on the socket; keep the valid states."""
         while True:
             try:
-                data, source = self.sock.recvfrom(RECV_BYTES)
+                data, source, arrived = receive(self.sock, self._stamped, now)
             except BlockingIOError:
                 return
             except OSError:  # e.g. an ICMP port unreachable reported on a later recv; try again on the next wake
                 self.counters["recv_errors"] += 1
                 return
             state, reason = parse_state_packet(data, source, self.hw)
+            if state is not None and self._last_tick is not None and is_older(state.tick, self._last_tick):
+                state, reason = None, "stale"
             if state is None:
                 self.counters[f"rejected_{reason}"] += 1
                 continue
+            self._last_tick = state.tick
             j = slice(0, NUM_JOINTS)
-            self._measured = Measured(now, state.q[j], state.dq[j], state.tau_est[j])
-            self._deliver(now, low_state_vector(state, self.hw))
-            self.timer.packet(now)
+            self._measured = Measured(arrived, state.q[j], state.dq[j], state.tau_est[j])
+            self._deliver(arrived, low_state_vector(state, self.hw))
+            self.timer.packet(arrived)
             self.counters["accepted"] += 1
             self._first_state.set()
 
