@@ -186,7 +186,8 @@ class Go1Link:
             raise UserInputError(f"robot.local_ip/robot.local_port: cannot bind {local_ip}:{self.hw.local_port} "
                                  f"({e.strerror}); expected an address of this computer on the robot's network") from None
         sock.setblocking(False)
-        self._stamped = enable_timestamps(sock)  # without: a state is timed from when the link reads it
+        # a state is timed by its kernel receive time: with the real clock only (a test's own clock runs at its pace)
+        self._stamped = self.clock is time.monotonic and enable_timestamps(sock)
         self.sock = sock
 
     @property
