@@ -59,6 +59,15 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         raise
 
 
+def remove_temporaries(folder: Path, name: str = "*") -> list[Path]:
+    """Delete what killed write_bytes_atomic calls left in `folder` (their temporary files, of target `name`, default
+    any); returns them. A killed write leaves its target as it was; only this file is half-written."""
+    found = sorted(Path(folder).glob(f".{name}.*.tmp")) if Path(folder).is_dir() else []
+    for p in found:
+        p.unlink(missing_ok=True)
+    return found
+
+
 def png_bytes(fig, dpi: int = 120) -> bytes:
     """Render a matplotlib figure to PNG bytes and close it."""
     import matplotlib.pyplot as plt  # matplotlib: only when a figure is rendered (this module is imported at CLI startup)

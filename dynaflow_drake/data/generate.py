@@ -12,7 +12,8 @@ trajectory is recorded from the keyframe itself (t = 0).
 The expert and Φ's step (dynaflow_drake.physics.mjx_rollout.get_physics(cfg).step, MJX float32,
 the function Φ uses) are vmapped over a batch of trajectories and scanned over time under one jit.
 Every batch is one chunk file; a manifest records the finished chunks, so a killed run resumes
-where it stopped when the same command is run again. The plan (gaits, commands, start state, first
+where it stopped when the same command is run again (the temporary file of an interrupted write is
+removed then; every file it names was written whole). The plan (gaits, commands, start state, first
 recorded step, the expert's initial carry) of trajectory i depends only on (seed, i).
 """
 
@@ -37,7 +38,7 @@ from dynaflow_drake.data.dataset import (FORMAT_VERSION, chunk_name, load_datase
                                          save_dataset, write_manifest)
 from dynaflow_drake.data.generation_spec import GenerationSpec
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_bytes_atomic
+from dynaflow_drake.io import remove_temporaries, write_bytes_atomic
 from dynaflow_drake.physics.mjx_rollout import get_physics
 from dynaflow_drake.physics.model import keyframe_state
 from dynaflow_drake.robot import state as S
@@ -175,7 +176,9 @@ def generate(out, spec: GenerationSpec, cfg: Go1Config, expert, progress: bool =
         stored = _npz_generation(out)
         if stored is None or spec.differences(stored):
             raise UserInputError(f"{out}: exists and was not made by this generation; pick a new --out or remove it")
+        _finish(out, work)  # a run killed after writing out may have left its chunks
         return out
+    remove_temporaries(work)  # of writes a killed run began
     manifest = _start_or_resume(work, spec, cfg, expert, ranges, n_steps)
     done = {c["index"] for c in manifest["chunks"]}
     starts = range(0, spec.trajectories, spec.batch)
@@ -195,8 +198,14 @@ def generate(out, spec: GenerationSpec, cfg: Go1Config, expert, progress: bool =
     write_manifest(work, manifest)
     if work != out:
         save_dataset(out, load_dataset(work, cfg))
-        shutil.rmtree(work)
+        _finish(out, work)
     return out
+
+
+def _finish(out: Path, work: Path) -> None:
+    """Remove out.npz's chunk folder and the temporary files a killed write of out.npz left beside it."""
+    shutil.rmtree(work, ignore_errors=True)
+    remove_temporaries(out.parent, out.name)
 
 
 def _start_or_resume(work: Path, spec: GenerationSpec, cfg: Go1Config, expert, ranges: dict, n_steps: int) -> dict:

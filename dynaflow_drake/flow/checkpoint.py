@@ -19,7 +19,7 @@ import jax
 import numpy as np
 
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_bytes_atomic, write_json_atomic
+from dynaflow_drake.io import remove_temporaries, write_bytes_atomic, write_json_atomic
 
 FORMAT_VERSION = 1
 FLOW_KIND = "dynaflow_flow_model"  # manifest `kind` of a flow model (the inverse-dynamics baseline has its own)
@@ -47,7 +47,9 @@ def save_checkpoint(path: Path, meta: dict, ema_params, train_state=None) -> Non
     """Write weights (and the optional training state), then the manifest, then drop older shards.
 
     Shard names carry the step, so until the new manifest replaces the old one atomically, the
-    old manifest and its shards stay intact: a crash never leaves a half-written checkpoint.
+    old manifest and its shards stay intact: a crash never leaves a half-written checkpoint (only the
+    temporary file of the write it interrupted, and shards of a step with no manifest: both deleted here
+    by the next save).
     """
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
@@ -70,6 +72,7 @@ def save_checkpoint(path: Path, meta: dict, ema_params, train_state=None) -> Non
     for stale in path.glob("*.msgpack.*"):
         if stale.name not in files:
             stale.unlink()
+    remove_temporaries(path)  # of writes a killed run began
 
 
 def read_manifest(path: Path) -> dict:

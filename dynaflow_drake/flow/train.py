@@ -275,8 +275,8 @@ def run_loop(trainer: Trainer, out: Path, data_hash: str, progress: bool = True,
             bar.set_postfix(loss=f"{last['loss']:.4f}")
         out_of_time = max_seconds is not None and done % config.log_every == 0 and time.perf_counter() - t_start > max_seconds
         if done % config.checkpoint_every == 0 or done == config.steps or out_of_time:
+            _write_metrics(metrics_path, history)  # first: rows past a checkpoint that a kill kept out are ignored
             trainer.save(out, data_hash)
-            _write_metrics(metrics_path, history)
             plot_loss(history, out / "loss.png")
         if out_of_time:
             break
