@@ -24,7 +24,7 @@ ALLOWED = {
 }
 ABOVE_ALL = {"montecarlo", "benchmark", "sim2sim", "cli"}  # may import every unit below them
 # CLI registration modules and benchmarks run a whole job: they belong to the top (cli) layer wherever they live
-TOP_LAYER_FILES = {"commands.py", "mocap_commands.py", "bench.py", "load_test.py"}
+TOP_LAYER_FILES = {"commands.py", "mocap_commands.py", "bench.py", "load_test.py", "fault_matrix.py"}
 
 
 def _unit(path: Path, package: Path) -> str:

@@ -9,6 +9,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.composition.station import initial_state
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import check_output_folder, write_bytes_atomic, write_json_atomic
 from dynaflow_drake.montecarlo import report
@@ -16,6 +17,7 @@ from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray, run_ray
 from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, key_of, read_results, run_trials,
                                               trial_extra, trial_key, trial_scenario)
 from dynaflow_drake.montecarlo.spec import default_spec_path, load_spec
+from dynaflow_drake.physics.model import load_model
 
 # drake: a Drake diagram per trial, in spawned workers; batched: one MJX batch per chunk; ray: chunks as Ray tasks
 BACKENDS = ("drake", "batched", "ray")
@@ -49,7 +51,7 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
 
         check_scenario(scenario)
     spec_path = Path(spec_path) if spec_path is not None else default_spec_path(scenario_path)
-    cfg = sc.robot_config(scenario)
+    cfg = _robot(scenario, scenario_path)
     spec = load_spec(spec_path, horizon=cfg.horizon, need_methods=not hold,
                      latency_ticks=0 if hold else scenario.controller.latency_ticks)
     if spec.push["magnitude"][1] > 0 and spec.push["start_time"][1] > scenario.duration:
@@ -92,6 +94,17 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
     timing = (f"{name} backend: {todo} trials in {wall:.1f} s ({60 * todo / wall:.1f} trials/min)" if todo
               else f"{name} backend: nothing to run (all {len(records)} trials in {out / RESULTS})")
     return summary, report.table(summary) + "\n" + timing
+
+
+def _robot(scenario, scenario_path: Path):
+    """The robot's config, with its model loaded and its initial state read once here (not first in a worker)."""
+    try:
+        cfg = sc.robot_config(scenario)
+        load_model(cfg)
+        initial_state(scenario.robot, cfg)
+    except UserInputError as e:
+        raise UserInputError(f"{scenario_path}: {e}") from None
+    return cfg
 
 
 def _check_points(scenario, spec, configs, points, spec_path: Path) -> None:
