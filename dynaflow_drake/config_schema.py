@@ -160,8 +160,9 @@ def rule_problem(x, meta) -> str | None:
 def violation(obj, path: str = "") -> tuple[str, str, object] | None:
     """The first value of a built config object (dataclass instance) that breaks its field's rules:
     (key path, expected, got), else None. The objects' counterpart of check()'s rules on raw YAML."""
+    types = hints(type(obj))
     for f in dc.fields(obj):
-        bad = _value_violation(getattr(obj, f.name), hints(type(obj))[f.name], f"{path}.{f.name}" if path else f.name)
+        bad = _value_violation(getattr(obj, f.name), types[f.name], f"{path}.{f.name}" if path else f.name)
         if bad:
             return bad
     return None

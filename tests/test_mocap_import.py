@@ -115,6 +115,11 @@ def test_pose_file_errors(tmp_path):
     path.write_text(json.dumps({"Frames": []}))
     with pytest.raises(UserInputError, match="FrameDuration"):
         M.load_poses(path)
+    doc = _pose_doc([[0.0] * 6 + [1.0] + [0.0] * 12] * 2)  # root quaternion x, y, z, w = (0, 0, 0, 1)
+    path.write_text(json.dumps({**doc, "FrameDurations": 0.5}))  # a misspelled key: would be ignored
+    with pytest.raises(UserInputError, match=r"unexpected key\(s\) \['FrameDurations'\]; .*--ignore-extra"):
+        M.load_poses(path)
+    assert M.load_poses(path, ignore_extra=True).n_frames == 2
 
 
 def test_pose_dataset_rejects_joints_outside_the_limits(tmp_path, cfg):

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dynaflow_drake.config_schema import quote
 from dynaflow_drake.data.conditioning import gait_id
 from dynaflow_drake.data.dataset import Dataset, make_meta
 from dynaflow_drake.data.metrics import heading_velocity
@@ -114,8 +115,13 @@ def load_markers(path, start: int | None = None, end: int | None = None, frame_r
     return MarkerClip(pos, 1.0 / frame_rate, path.name, start, end)
 
 
-def load_poses(path) -> PoseClip:
-    """Read a motion_imitation pose file (JSON: FrameDuration, Frames of 19 values, quaternion x, y, z, w)."""
+POSE_KEYS = ("FrameDuration", "Frames", "LoopMode", "EnableCycleOffsetPosition", "EnableCycleOffsetRotation",
+             "MotionWeight")  # a motion_imitation pose file's keys; only the first two are read
+
+
+def load_poses(path, ignore_extra: bool = False) -> PoseClip:
+    """Read a motion_imitation pose file (JSON: FrameDuration, Frames of 19 values, quaternion x, y, z, w); another
+    key than POSE_KEYS is an error (a misspelled one would be ignored), unless `ignore_extra`."""
     path = Path(path)
     if not path.is_file():
         raise UserInputError(f"{path}: no such pose file")
@@ -125,6 +131,10 @@ def load_poses(path) -> PoseClip:
         raise UserInputError(f"{path}: not a JSON pose file ({e})") from None
     if not isinstance(doc, dict) or "Frames" not in doc or "FrameDuration" not in doc:
         raise UserInputError(f"{path}: expected a JSON object with keys 'FrameDuration' and 'Frames'")
+    extra = sorted(set(doc) - set(POSE_KEYS))
+    if extra and not ignore_extra:
+        raise UserInputError(f"{path}: unexpected key(s) {quote(extra)}; expected some of {list(POSE_KEYS)} "
+                             "(--ignore-extra imports the file without them)")
     dt = doc["FrameDuration"]
     if not isinstance(dt, (int, float)) or dt <= 0:
         raise UserInputError(f"{path}: FrameDuration: expected a positive number of seconds, got {dt!r}")
@@ -231,9 +241,9 @@ def clip_dataset(states: np.ndarray, cfg: Go1Config, gait: str, source: str, **e
     return Dataset(states, commands, np.full((1, t), gait_id(gait), np.int32), None, meta)
 
 
-def pose_dataset(path, cfg: Go1Config, gait: str = "gallop") -> Dataset:
+def pose_dataset(path, cfg: Go1Config, gait: str = "gallop", ignore_extra: bool = False) -> Dataset:
     """State-only dataset from a pose file: load, check the joint limits, resample to control_dt, differentiate."""
-    clip = load_poses(path)
+    clip = load_poses(path, ignore_extra)
     check_joint_limits(clip, cfg, str(path))
     clip50 = resample_poses(clip, cfg.control_dt)
     return clip_dataset(poses_to_states(clip50), cfg, gait, f"poses:{Path(path).name}",

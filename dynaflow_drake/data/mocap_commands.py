@@ -59,13 +59,14 @@ def add_poses_arguments(p) -> None:
     p.add_argument("poses", type=Path, help="JSON pose file with FrameDuration and Frames (19 values each)")
     p.add_argument("--out", type=Path, required=True, help="output dataset (.npz)")
     p.add_argument("--gait", default="gallop", choices=GAITS, help="gait id stored for every step (default gallop)")
+    p.add_argument("--ignore-extra", action="store_true", help="import a file holding keys of other names without them")
     p.set_defaults(func=run_poses)
 
 
 def run_poses(args) -> int:
     from dynaflow_drake.data.mocap import pose_dataset  # not at CLI startup: only for this command
 
-    ds = pose_dataset(args.poses, GO1, args.gait)
+    ds = pose_dataset(args.poses, GO1, args.gait, args.ignore_extra)
     save_dataset(args.out, ds)
     print(f"wrote {args.out}: {ds.n_steps} steps at {GO1.control_dt} s, command v_x {ds.commands[0, 0, 0]:.2f} m/s")
     return 0
