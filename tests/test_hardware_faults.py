@@ -40,6 +40,11 @@ def test_judge_counts_a_servo_command_after_a_gap_as_stale():
     seen = judge(log, hw)
     assert seen["stale_servo_commands"] == 1 and seen["worst_servo_state_age_ms"] == 32.0
     assert seen["state_gaps_over_limit"] == 1 and seen["damping_after_gap_ms"] == [None]
+    damping = codec.encode_low_cmd(codec.LowCmd())  # Kp = 0: what the link sends once it latched
+    later = log + [Packet(0.040, COMMAND, damping, sent=[0.040]), Packet(0.041, STATE, state, sent=[0.041]),
+                   Packet(0.060, COMMAND, damping, sent=[0.060]), Packet(0.061, STATE, state, sent=[0.061])]
+    seen = judge(later, hw)  # the 2nd gap began while damping: no rule on it
+    assert seen["state_gaps_over_limit"] == 2 and seen["damping_after_gap_ms"] == [40.0]
 
 
 def test_tick_order_wraps():

@@ -15,6 +15,7 @@ Cases (CASES): 5 % packet loss, a 50 ms outage during the walk, 20 % duplicated 
 
 from __future__ import annotations
 
+import os
 import tempfile
 from pathlib import Path
 
@@ -61,8 +62,9 @@ def run_case(name: str, seconds: float, outage_at: float, scenario: Path = TROT_
     trips = [e for e in link["fault_events"] if e[1] == "STALE_STATE"]
     return {"case": name, "faults": faults.__dict__, "proxy": seen, "fault_events": link["fault_events"],
             "link_rejected": {k: v for k, v in link["counters"].items() if k.startswith("rejected_") and v},
-            "emulator_rejected": emu["rejected"], "walk_survived": summary["survived"],
-            "verdict": verdict(name, seen, trips, link["counters"], emu, hw)}
+            "emulator": {k: emu[k] for k in ("scheduling", "achieved_rate_hz", "rejected")}
+            | {k: emu["timing"].get(k) for k in ("missed_deadlines", "packet_gaps_over_10ms")},
+            "walk_survived": summary["survived"], "verdict": verdict(name, seen, trips, link["counters"], emu, hw)}
 
 
 def verdict(name: str, seen: dict, trips: list, counters: dict, emu: dict, hw) -> dict:
@@ -84,6 +86,8 @@ def verdict(name: str, seen: dict, trips: list, counters: dict, emu: dict, hw) -
 
 def bench_faults(seconds: float, outage_at: float, scenario: Path = TROT_SCENARIO, overrides=()) -> dict:
     """Every case of CASES (see run_case); `passed`: every rule of every case."""
+    load_before = os.getloadavg()[0]
     cases = [run_case(name, seconds, outage_at, scenario, overrides) for name in CASES]
     return {"scenario": str(scenario), "seconds": seconds, "cases": cases,
+            "loadavg_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
             "passed": all(all(c["verdict"].values()) for c in cases)}

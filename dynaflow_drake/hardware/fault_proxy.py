@@ -9,12 +9,14 @@ its CRC flipped (`corrupt`). Every packet is logged (its kernel receive time, fa
 
 `judge(log, hw)` measures, from what the proxy saw: the age of the newest state the link had been given when
 each command left it (a servo command older than `watchdog_gap_s` + one period is a stale command), the
-damping delay after the last state before a gap longer than the watchdog's limit, and whether any command
-that reached the robot was not byte-identical to one the link sent (a corrupt command applied).
+damping delay after the last state before each gap longer than the watchdog's limit that began while the link
+was servoing, and whether any command that reached the robot was not byte-identical to one the link sent (a
+corrupt command applied).
 """
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import multiprocessing
 import random
@@ -183,10 +185,13 @@ def judge(log: list[Packet], hw: Go1Hardware) -> dict:
             ages.append(p.t - last)
     if last is not None and commands and commands[-1].t - last > limit:
         gaps.append(last)  # the last state before a gap that lasted to the end (an outage the link never saw end)
-    damping_delay = []
+    times = [p.t for p in commands]
+    damping_delay = []  # per gap that began while the link was servoing (after a latch it already damps)
     for start in gaps:
-        after = [p.t for p, is_servo in zip(commands, servo) if p.t > start and not is_servo]
-        damping_delay.append(round(1e3 * (after[0] - start), 2) if after else None)
+        k = bisect.bisect_right(times, start)  # the first command after the gap's last state
+        if k < len(times) and servo[k]:
+            after = next((t for t, is_servo in zip(times[k:], servo[k:]) if not is_servo), None)
+            damping_delay.append(None if after is None else round(1e3 * (after - start), 2))
     sent = {p.data for p in commands}
     applied = [p.sent_data or p.data for p in commands if p.sent]
     fates: dict[str, int] = {}
