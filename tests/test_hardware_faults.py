@@ -21,7 +21,7 @@ HOLD = ["controller=!HoldPose {}", "robot.stand_up.duration=0.3", "robot.hold.du
 @pytest.mark.parametrize("name", list(CASES))
 def test_each_network_fault_keeps_its_rule(name):
     case = run_case(name, seconds=2.5, outage_at=1.2, scenario=REPO_ROOT / "scenarios" / "hardware_trot.yaml", overrides=HOLD)
-    print(name, case["proxy"], case["fault_events"], case["link_rejected"], case["emulator_rejected"])
+    print(name, case["proxy"], case["fault_events"], case["link_rejected"], case["emulator"])
     assert all(case["verdict"].values()), case
     trips = [e for e in case["fault_events"] if e[1] == "STALE_STATE"]
     if name == "outage 50 ms":  # tripped by the outage (1.2 s after the first command), damping within 32 ms + 1
