@@ -60,7 +60,8 @@ def run_case(name: str, seconds: float, outage_at: float, scenario: Path = TROT_
     seen = judge(proxy.log, hw)
     link = summary["link"]
     trips = [e for e in link["fault_events"] if e[1] == "STALE_STATE"]
-    return {"case": name, "faults": faults.__dict__, "proxy": seen, "fault_events": link["fault_events"],
+    return {"case": name, "faults": faults.__dict__, "proxy": seen | {"scheduling": proxy.scheduling},
+            "fault_events": link["fault_events"], "link_scheduling": link["scheduling"],
             "link_rejected": {k: v for k, v in link["counters"].items() if k.startswith("rejected_") and v},
             "emulator": {k: emu[k] for k in ("scheduling", "achieved_rate_hz", "rejected")}
             | {k: emu["timing"].get(k) for k in ("missed_deadlines", "packet_gaps_over_10ms")},

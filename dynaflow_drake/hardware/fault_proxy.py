@@ -26,6 +26,7 @@ import time
 
 from dynaflow_drake.hardware import codec
 from dynaflow_drake.hardware.config import Go1Hardware
+from dynaflow_drake.hardware.timing import request_realtime
 from dynaflow_drake.hardware.udp import enable_timestamps, is_older, receive
 
 REORDER_HOLD_S = 0.004  # a held packet goes out after the next one of its direction, or after this long
@@ -61,25 +62,29 @@ class Packet:
 
 
 class FaultProxy:
-    """The proxy on 127.0.0.1 (a free port) in a process of its own (spawned: no GIL shared with a diagram, whose
-    pauses would be the proxy's faults); `start()`, `close()`, then `log` holds every packet."""
+    """The proxy on 127.0.0.1 (a free port) in a process of its own at SCHED_FIFO `realtime_priority`, as the link
+    and the emulator (spawned: no GIL shared with a diagram; a pause of the proxy would be a fault of its own);
+    `start()`, `close()`, then `log` holds every packet and `scheduling` says what priority it got."""
 
-    def __init__(self, robot: tuple[str, int], faults: Faults, host: str = "127.0.0.1"):
-        self.robot, self.faults, self.host = robot, faults, host
+    def __init__(self, robot: tuple[str, int], faults: Faults, host: str = "127.0.0.1", realtime_priority: int = 80):
+        self.robot, self.faults, self.host, self.priority = robot, faults, host, realtime_priority
         self.log: list[Packet] = []
         self.address: tuple[str, int] | None = None
+        self.scheduling = ""
         self._proc = self._conn = None
 
     def start(self) -> None:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(self.robot, self.faults, self.host, child), name="fault-proxy", daemon=True)
+        self._proc = ctx.Process(target=_serve, args=(self.robot, self.faults, self.host, self.priority, child),
+                                 name="fault-proxy", daemon=True)
         self._proc.start()
         child.close()
         if not self._conn.poll(START_TIMEOUT_S):
             self._proc.kill()
             raise RuntimeError(f"the fault proxy did not start within {START_TIMEOUT_S:g} s")
-        self.address = tuple(self._conn.recv())
+        address, self.scheduling = self._conn.recv()
+        self.address = tuple(address)
 
     def close(self) -> None:
         if self._proc is None:
@@ -93,10 +98,10 @@ class FaultProxy:
         self._proc = None
 
 
-def _serve(robot, faults: Faults, host: str, conn) -> None:
+def _serve(robot, faults: Faults, host: str, priority: int, conn) -> None:
     """The proxy's process: bind, report the address, forward with faults until asked to stop, send the log."""
     proxy = _Proxy(robot, faults, host)
-    conn.send(proxy.sock.getsockname())
+    conn.send((proxy.sock.getsockname(), request_realtime(priority)))
     while not conn.poll(0):
         proxy.serve(POLL_S)
     conn.send(proxy.log)
