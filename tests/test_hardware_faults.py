@@ -25,7 +25,7 @@ def test_each_network_fault_keeps_its_rule(name):
     assert all(case["verdict"].values()), case
     trips = [e for e in case["fault_events"] if e[1] == "STALE_STATE"]
     if name == "outage 50 ms":  # tripped by the outage (1.2 s after the first command), damping within 32 ms + 1
-        assert trips and case["proxy"]["state_gaps_over_limit"] >= 1 and case["proxy"]["damping_after_gap_ms"][0] <= 33.0
+        assert trips and case["proxy"]["clear_gaps"] >= 1 and case["proxy"]["damping_after_gap_ms"][0] <= 33.0
     assert case["proxy"]["servo_commands"] > 300  # it walked (the outage: until the outage)
 
 
@@ -39,12 +39,12 @@ def test_judge_counts_a_servo_command_after_a_gap_as_stale():
            Packet(0.032, COMMAND, codec.encode_low_cmd(servo), sent=[0.032])]
     seen = judge(log, hw)
     assert seen["stale_servo_commands"] == 1 and seen["worst_servo_state_age_ms"] == 32.0
-    assert seen["state_gaps_over_limit"] == 1 and seen["damping_after_gap_ms"] == [None]
+    assert seen["clear_gaps"] == 1 and seen["damping_after_gap_ms"] == [None]
     damping = codec.encode_low_cmd(codec.LowCmd())  # Kp = 0: what the link sends once it latched
     later = log + [Packet(0.040, COMMAND, damping, sent=[0.040]), Packet(0.041, STATE, state, sent=[0.041]),
                    Packet(0.060, COMMAND, damping, sent=[0.060]), Packet(0.061, STATE, state, sent=[0.061])]
     seen = judge(later, hw)  # the 2nd gap began while damping: no rule on it
-    assert seen["state_gaps_over_limit"] == 2 and seen["damping_after_gap_ms"] == [40.0]
+    assert seen["clear_gaps"] == 2 and seen["damping_after_gap_ms"] == [40.0]
 
 
 def test_tick_order_wraps():

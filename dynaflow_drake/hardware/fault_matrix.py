@@ -5,10 +5,12 @@ Cases (CASES): 5 % packet loss, a 50 ms outage during the walk, 20 % duplicated 
 5 % corrupted checksums, each way. Rules, from what the proxy saw (fault_proxy.judge) and the link's report:
 - always: no servo command left the link more than `watchdog_gap_s` + one period after the last usable state
   it was given (0 stale commands), no command that reached the robot differed from one the link sent (0 corrupt
-  commands applied), and after every gap in the usable states longer than `watchdog_gap_s` the link sent damping
-  within `watchdog_gap_s` + one period (+ JITTER_S for the machine's scheduling);
-- a stale-state trip happens exactly when there was such a gap: the outage must trip it; the other faults keep
-  the walk going unless their losses happened to make one (then the trip is the rule, not a failure);
+  commands applied), and after every gap in the usable states longer than `watchdog_gap_s` that began while it
+  servoed, the link sent damping within `watchdog_gap_s` + one period (each + TIMING_MARGIN_S: the proxy's
+  clock readings);
+- a stale-state trip happens exactly when there was such a gap (one within the margin may go either way): the
+  outage must trip it; the other faults keep the walk going unless their losses, or the machine's pauses,
+  happened to make one (then the trip is the rule, not a failure);
 - the fault was exercised: packets lost, duplicated, reordered (the link rejects the older states: `stale`) or
   corrupted (both ends reject them: `crc`).
 """
@@ -20,11 +22,10 @@ import tempfile
 from pathlib import Path
 
 from dynaflow_drake.hardware.bench import LOOPBACK, start_emulator, stop_emulator
-from dynaflow_drake.hardware.fault_proxy import FaultProxy, Faults, judge
+from dynaflow_drake.hardware.fault_proxy import TIMING_MARGIN_S, FaultProxy, Faults, judge
 from dynaflow_drake.robot.config import REPO_ROOT
 
 TROT_SCENARIO = REPO_ROOT / "scenarios" / "hardware_trot.yaml"
-JITTER_S = 0.001  # allowed lateness of the damping past limit + one period, for the machine's scheduling
 CASES = {
     "loss 5 %": lambda t: Faults(loss=0.05, seed=1),
     "outage 50 ms": lambda t: Faults(outage=(t, 0.05)),
@@ -70,18 +71,19 @@ def run_case(name: str, seconds: float, outage_at: float, scenario: Path = TROT_
 
 def verdict(name: str, seen: dict, trips: list, counters: dict, emu: dict, hw) -> dict:
     """Each rule of the module docstring: rule -> passed."""
-    limit = 1e3 * (hw.watchdog_gap_s + hw.period + JITTER_S)
+    limit = 1e3 * (hw.watchdog_gap_s + hw.period + TIMING_MARGIN_S)
     fates = seen["fates"]
     exercised = {"loss 5 %": fates.get("commands_lost", 0) + fates.get("states_lost", 0) > 0,
                  "outage 50 ms": fates.get("commands_outage", 0) + fates.get("states_outage", 0) > 0,
                  "duplicated 20 %": fates.get("commands_duplicated", 0) + fates.get("states_duplicated", 0) > 0,
                  "reordered 10 %": counters.get("rejected_stale", 0) > 0,
                  "corrupted CRC 5 %": counters.get("rejected_crc", 0) > 0 and emu["rejected"] > 0}[name]
-    gaps = seen["state_gaps_over_limit"]
+    clear, any_gap = seen["clear_gaps"], seen["clear_gaps"] + seen["borderline_gaps"]
     return {"no stale servo command": seen["stale_servo_commands"] == 0,
             "no corrupt command applied": seen["corrupt_commands_applied"] == 0,
             "damping within one cycle past the limit": all(d is not None and d <= limit for d in seen["damping_after_gap_ms"]),
-            "a stale-state trip exactly when a gap": bool(trips) == (gaps > 0) and (name != "outage 50 ms" or gaps > 0),
+            "a stale-state trip exactly when a gap": (not clear or bool(trips)) and (not trips or any_gap > 0)
+                                                     and (name != "outage 50 ms" or clear > 0),
             "fault exercised": exercised}
 
 

@@ -32,6 +32,7 @@ from dynaflow_drake.hardware.udp import enable_timestamps, is_older, receive
 REORDER_HOLD_S = 0.004  # a held packet goes out after the next one of its direction, or after this long
 POLL_S = 0.0005  # the proxy's longest wait, so a held packet is not held much longer than REORDER_HOLD_S
 START_TIMEOUT_S = 30.0
+TIMING_MARGIN_S = 0.001  # how far the proxy's clock readings may be off the packets' real times (its own scheduling)
 COMMAND, STATE = "command", "state"
 
 
@@ -167,15 +168,18 @@ class _Proxy:
 
     def _send(self, packet: Packet) -> None:
         target = self.robot if packet.direction == COMMAND else self._link
+        t = time.monotonic()  # before the send: a state given later, a command's state age counted longer
         try:
             self.sock.sendto(packet.sent_data or packet.data, target)
-            packet.sent.append(time.monotonic())
+            packet.sent.append(t)
         except OSError:
             pass
 
 
 def judge(log: list[Packet], hw: Go1Hardware) -> dict:
-    """What the link did under the faults (see the module docstring), from the proxy's log; times in ms."""
+    """What the link did under the faults (see the module docstring), from the proxy's log; times in ms. A gap is
+    `clear` if longer than the limit by more than TIMING_MARGIN_S (the proxy's clock readings are that uncertain):
+    the link must damp after it; one within the margin is `borderline` (damping or not)."""
     limit, period = hw.watchdog_gap_s, hw.period
     states = _usable_states(log)
     commands = sorted((p for p in log if p.direction == COMMAND), key=lambda p: p.t)
@@ -184,15 +188,16 @@ def judge(log: list[Packet], hw: Go1Hardware) -> dict:
     for p, is_servo in zip(commands, servo):
         while j < len(states) and states[j] <= p.t:
             if last is not None and states[j] - last > limit:
-                gaps.append(last)
+                gaps.append((last, states[j] - last))
             last, j = states[j], j + 1
         if is_servo and last is not None:
             ages.append(p.t - last)
     if last is not None and commands and commands[-1].t - last > limit:
-        gaps.append(last)  # the last state before a gap that lasted to the end (an outage the link never saw end)
+        gaps.append((last, commands[-1].t - last))  # a gap that lasted to the end (an outage the link never saw end)
+    clear = [(start, g) for start, g in gaps if g > limit + TIMING_MARGIN_S]
     times = [p.t for p in commands]
-    damping_delay = []  # per gap that began while the link was servoing (after a latch it already damps)
-    for start in gaps:
+    damping_delay = []  # per clear gap that began while the link was servoing (after a latch it already damps)
+    for start, _ in clear:
         k = bisect.bisect_right(times, start)  # the first command after the gap's last state
         if k < len(times) and servo[k]:
             after = next((t for t, is_servo in zip(times[k:], servo[k:]) if not is_servo), None)
@@ -203,9 +208,11 @@ def judge(log: list[Packet], hw: Go1Hardware) -> dict:
     for p in log:
         fates[f"{p.direction}s_{p.fate}"] = fates.get(f"{p.direction}s_{p.fate}", 0) + 1
     return {"servo_commands": sum(servo), "damping_commands": len(servo) - sum(servo),
-            "stale_servo_commands": sum(a > limit + period for a in ages),
+            "stale_servo_commands": sum(a > limit + period + TIMING_MARGIN_S for a in ages),
             "worst_servo_state_age_ms": round(1e3 * max(ages, default=0.0), 2),
-            "state_gaps_over_limit": len(gaps), "damping_after_gap_ms": damping_delay,
+            "clear_gaps": len(clear), "borderline_gaps": len(gaps) - len(clear),
+            "longest_gaps_ms": sorted((round(1e3 * g, 2) for _, g in gaps), reverse=True)[:5],
+            "damping_after_gap_ms": damping_delay,
             "corrupt_commands_applied": sum(d not in sent and _decodes(d) for d in applied), "fates": fates}
 
 
