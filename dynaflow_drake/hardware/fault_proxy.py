@@ -199,7 +199,8 @@ def judge(log: list[Packet], hw: Go1Hardware) -> dict:
     damping_delay = []  # per clear gap that began while the link was servoing (after a latch it already damps)
     for start, _ in clear:
         k = bisect.bisect_right(times, start)  # the first command after the gap's last state
-        if k < len(times) and servo[k]:
+        servoing = servo[k - 1] if k > 0 else k < len(servo) and servo[k]  # what the link was sending when it began
+        if servoing:
             after = next((t for t, is_servo in zip(times[k:], servo[k:]) if not is_servo), None)
             damping_delay.append(None if after is None else round(1e3 * (after - start), 2))
     sent = {p.data for p in commands}
