@@ -71,7 +71,7 @@ def test_initial_state_above_the_floor_is_kept(tmp_path, home, cfg):
 @pytest.mark.parametrize("where, match", [
     ({"trajectory": 2}, r"robot\.initial_state\.trajectory: expected an index in \[0, 2\)"),
     ({"step": 5}, r"robot\.initial_state\.step: expected an index in \[0, 5\)"),
-    ({"step": -1}, r"robot\.initial_state\.step: expected an index in \[0, 5\)"),
+    ({"step": -1}, r"robot\.initial_state\.step: expected a number >= 0, got -1"),  # its field's rule, before the dataset is read
 ])
 def test_bad_index_is_one_line_error(tmp_path, home, cfg, where, match):
     _sunk_dataset(tmp_path / "d.npz", home, cfg)
