@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -84,7 +85,18 @@ def _umask() -> int:
     return mask
 
 
+def json_safe(obj):
+    """obj with every NaN or infinity replaced by None: JSON has neither (Python would write NaN, Infinity), and
+    no file of ours holds one; a value that is not a number is null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj
+
+
 def write_json_atomic(path: Path, obj) -> None:
-    """json.dump obj to path atomically (indented, trailing newline); a NaN or infinity in obj is a ValueError
-    (JSON has none; no file of ours holds one)."""
-    write_bytes_atomic(path, (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode())
+    """json.dump obj (json_safe) to path atomically (indented, trailing newline)."""
+    write_bytes_atomic(path, (json.dumps(json_safe(obj), indent=2, allow_nan=False) + "\n").encode())

@@ -31,7 +31,7 @@ from dynaflow_drake.flow.dit import count_params
 from dynaflow_drake.flow.model import FlowModel, command_error, tree_is_finite
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.paths import interpolate
-from dynaflow_drake.io import png_bytes, write_bytes_atomic
+from dynaflow_drake.io import json_safe, png_bytes, write_bytes_atomic
 from dynaflow_drake.physics.model import model_hash
 from dynaflow_drake.robot.config import GO1, Go1Config
 
@@ -306,7 +306,7 @@ def carry_metrics(source: Path, out: Path, up_to: int) -> None:
 
 
 def _write_metrics(path: Path, rows: list[dict]) -> None:
-    write_bytes_atomic(path, "".join(json.dumps(r, allow_nan=False) + "\n" for r in rows).encode())
+    write_bytes_atomic(path, "".join(json.dumps(json_safe(r), allow_nan=False) + "\n" for r in rows).encode())
 
 
 def plot_loss(rows: list[dict], path: Path) -> None:

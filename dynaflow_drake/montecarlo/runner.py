@@ -24,7 +24,7 @@ from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.composition.runner import simulate, summarize
 from dynaflow_drake.composition.station import build_diagram, load_scenario_planner
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.io import write_json_atomic
+from dynaflow_drake.io import json_safe, write_json_atomic
 from dynaflow_drake.montecarlo.spec import Config, Point, Spec
 from dynaflow_drake.systems.disturbances import PushSpec
 
@@ -64,7 +64,7 @@ def read_results(path: Path) -> list[dict]:
 
 def append_results(f, records: list[dict]) -> None:
     """Append records to the open results.jsonl `f` and sync, so a killed run keeps every finished trial."""
-    f.write("".join(json.dumps(r, allow_nan=False) + "\n" for r in records))  # JSON has no NaN: none is ever written
+    f.write("".join(json.dumps(json_safe(r), allow_nan=False) + "\n" for r in records))
     f.flush()
     os.fsync(f.fileno())
 
