@@ -287,8 +287,8 @@ class Harness:
         def bounded(built, duration=None, **kwargs):
             return simulate(built, min(built.scenario.duration, RUN_SECONDS), **kwargs)
 
-        def cached_planner(config):
-            key = (config.checkpoint, config.flow_steps, config.fixed_noise_seed)
+        def cached_planner(config):  # one compiled planner per checkpoint and flow_steps (a fixed noise seed is an input)
+            key = (config.checkpoint, config.flow_steps)
             if key not in self._planners:
                 self._planners[key] = load(config)
             return self._planners[key]

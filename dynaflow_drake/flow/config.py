@@ -26,7 +26,7 @@ class TrainConfig:
 
     method: str = "dynaflow"
     model: DiTConfig = DiTConfig()
-    horizon: Annotated[int, Range(1, 1024)] = 16
+    horizon: Annotated[int, Range(1, 256)] = 16
     batch_size: Annotated[int, Range(1, 2**20)] = 1024
     steps: Annotated[int, Range(1, 10**9)] = 25_000
     learning_rate: Annotated[float, Range(0.0, 1.0, open="lo")] = 2e-4
