@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from pathlib import Path
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.io import check_output_file, check_output_folder
 
 # Modules exposing register(subparsers, bench): `subparsers` for top-level commands, `bench` for
 # `dynaflow bench WHAT`. Each subcommand sets `func(args) -> int | None`.
@@ -35,6 +37,23 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+MAX_ERROR_CHARS = 2000  # a message that quotes more than this is cut (each loader already bounds what it quotes)
+
+
+def one_line(message: str) -> str:
+    """An error message as one line of at most MAX_ERROR_CHARS characters."""
+    message = " ".join(message.split("\n"))
+    return message if len(message) <= MAX_ERROR_CHARS else f"{message[:MAX_ERROR_CHARS]}... ({len(message):,} characters)"
+
+
+FILE_SUFFIXES = (".npz", ".json")  # an --out ending in one of these names a file (a dataset, a report), else a folder
+
+
+def check_output(out: Path, key: str = "--out") -> None:
+    """Every command's --out, checked before the command starts (io.check_output_file / check_output_folder)."""
+    (check_output_file if out.suffix in FILE_SUFFIXES else check_output_folder)(out, key)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -42,9 +61,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        if getattr(args, "out", None) is not None:
+            check_output(Path(args.out))
         return int(args.func(args) or 0)
     except UserInputError as e:
-        print(f"dynaflow: error: {e}", file=sys.stderr)
+        print(f"dynaflow: error: {one_line(str(e))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("dynaflow: interrupted", file=sys.stderr)

@@ -41,19 +41,19 @@ BAD_SPECS = {
     "actions_per_plan 0": (M + "grid: {actions_per_plan: [0, 5]}\n", "grid.actions_per_plan: expected integers >= 1"),
     "actions_per_plan > horizon": (M + "grid: {actions_per_plan: [17]}\n", "<= the horizon 16, got 17"),
     "empty flow_steps": (M + "grid: {flow_steps: []}\n", "grid.flow_steps: expected a non-empty list"),
-    "flow_steps 0": (M + "grid: {flow_steps: [0]}\n", "grid.flow_steps: expected integers >= 1, got 0"),
+    "flow_steps 0": (M + "grid: {flow_steps: [0]}\n", "grid.flow_steps[0]: expected a number in [1, 64], got 0"),
     "unknown method": ("methods: {ppo: some/ckpt}\n", "methods.ppo: unknown method"),
     "no methods": ("trials: 4\n", "methods: expected at least one"),
     "unknown key": (M + "trails: 4\n", "trails: unknown key"),
     "bad push range": (M + "push: {magnitude: [50, 0]}\n", "push.magnitude: expected [min, max]"),
     "tag outside an entry": (M + "push: !RandomPush {magnitude: [0, 1]}\n", "push: unexpected tag !RandomPush"),
     "unknown disturbance tag": (M + "disturbances: [!Wind {speed: 3}]\n", "disturbances[0]: unknown tag !Wind"),
-    "bad entry value": (M + "disturbances: [!Payload {mass: -2}]\n", "disturbances[0].mass: expected a number in [0, inf]"),
+    "bad entry value": (M + "disturbances: [!Payload {mass: -2}]\n", "disturbances[0].mass: expected a number in [0, 50] kg, got -2"),
     "sweep of no field": (M + "sweeps: {p: {disturbance: !Payload {}, weight: [1]}}\n", "sweeps.p.weight: not a field of !Payload"),
     "sweep of two fields": (M + "sweeps: {p: {disturbance: !Payload {}, mass: [1], com_offset: [0]}}\n",
                             "sweeps.p: expected a mapping {disturbance: !Entry {...}, <field>: [values]} (one swept field)"),
     "sweep value out of range": (M + "sweeps: {m: {disturbance: !MotorStrength {}, strength: [1, -0.5]}}\n",
-                                 "sweeps.m.disturbance.strength: expected 1 or 12 values >= 0, got [-0.5] (with strength = -0.5)"),
+                                 "sweeps.m.disturbance.strength[0]: expected a number in [0, 10], got -0.5 (with strength = -0.5)"),
     "fractional ticks": (M + "sweeps: {l: {disturbance: !Latency {}, actuation_ticks: [0, 1.5]}}\n",
                          "sweeps.l.actuation_ticks: expected integers (ticks), got [0, 1.5]"),
     "two entries of a kind": (M + "disturbances: [!Payload {mass: 1}]\nsweeps: {p: {disturbance: !RandomPayload {}, mass: [2]}}\n",
@@ -233,7 +233,8 @@ def tiny_checkpoint(tmp_path_factory, arrays):
 
 
 def test_real_planner_grid_same_pushes_per_cell(tmp_path, tiny_checkpoint, capsys):
-    spec = f"trials: 2\nseed: 5\ngrid: {{actions_per_plan: [2, 4], flow_steps: [1]}}\nmethods: {{dynaflow: {tiny_checkpoint}}}\n"
+    spec = (f"trials: 2\nseed: 5\npush: {{start_time: [0.2, 0.4]}}\ngrid: {{actions_per_plan: [2, 4], flow_steps: [1]}}\n"
+            f"methods: {{dynaflow: {tiny_checkpoint}}}\n")
     (tmp_path / "mc.yaml").write_text(spec)
     rc = main(["montecarlo", str(REPO_ROOT / "scenarios" / "push_recovery.yaml"), "--spec", str(tmp_path / "mc.yaml"),
                "--out", str(tmp_path / "out"), "--set", "duration=0.6", "--no-progress"])
@@ -287,3 +288,11 @@ def test_ray_task_finds_or_unpacks_the_shipped_checkpoint(tmp_path, monkeypatch)
     assert fetched == ["ref"] and local == str(tmp_path / "cache" / digest)
     assert {p.name: p.read_bytes() for p in Path(local).iterdir() if p.name != ".complete"} == files
     assert ray_backend._local_checkpoint(Store, elsewhere, digest, ["ref"]) == local and fetched == ["ref"]  # cached
+
+
+def test_a_push_after_the_scenario_ends_is_refused(tmp_path, capsys):
+    spec, _ = _files(tmp_path, "push: {start_time: [1.5, 2.0]}\n")
+    rc = main(["montecarlo", str(spec), "--spec", str(tmp_path / "mc.yaml"), "--out", str(tmp_path / "out"), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "push.start_time: expected a range within the scenario (duration 1 s)" in err
+    assert not (tmp_path / "out").exists()

@@ -25,14 +25,14 @@ from dynaflow_drake.data.dataset import dataset_hash, load_dataset
 from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow import batches
-from dynaflow_drake.flow.checkpoint import MANIFEST, load_checkpoint, read_manifest, save_checkpoint
+from dynaflow_drake.flow.checkpoint import FLOW_KIND, MANIFEST, load_checkpoint, read_manifest, save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.dit import count_params
 from dynaflow_drake.flow.augment import augment, perturbation_scale
 from dynaflow_drake.flow.model import FlowModel, network_input, tree_is_finite
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.paths import interpolate
-from dynaflow_drake.io import png_bytes, write_bytes_atomic
+from dynaflow_drake.io import json_safe, png_bytes, write_bytes_atomic
 from dynaflow_drake.physics.model import model_hash
 from dynaflow_drake.robot.config import GO1, Go1Config
 
@@ -160,7 +160,7 @@ class Trainer:
 
     def manifest(self, dataset_hash: str) -> dict:
         return {
-            "kind": "dynaflow_flow_model",
+            "kind": FLOW_KIND,
             "train_config": self.config.to_dict(),
             "conventions": self.model.robot.to_dict(),
             "model_hash": model_hash(self.model.robot),
@@ -292,8 +292,8 @@ def run_loop(trainer: Trainer, out: Path, data_hash: str, progress: bool = True,
             bar.set_postfix(loss=f"{last['loss']:.4f}")
         out_of_time = max_seconds is not None and done % config.log_every == 0 and time.perf_counter() - t_start > max_seconds
         if done % config.checkpoint_every == 0 or done == config.steps or out_of_time:
+            _write_metrics(metrics_path, history)  # first: rows past a checkpoint that a kill kept out are ignored
             trainer.save(out, data_hash)
-            _write_metrics(metrics_path, history)
             plot_loss(history, out / "loss.png")
         if out_of_time:
             break
@@ -323,7 +323,7 @@ def carry_metrics(source: Path, out: Path, up_to: int) -> None:
 
 
 def _write_metrics(path: Path, rows: list[dict]) -> None:
-    write_bytes_atomic(path, "".join(json.dumps(r) + "\n" for r in rows).encode())
+    write_bytes_atomic(path, "".join(json.dumps(json_safe(r), allow_nan=False) + "\n" for r in rows).encode())
 
 
 def plot_loss(rows: list[dict], path: Path) -> None:
