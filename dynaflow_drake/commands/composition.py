@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import time
 from pathlib import Path
 
 from dynaflow_drake.io import write_bytes_atomic
@@ -44,37 +42,10 @@ def _add_override_args(parser) -> None:
 
 def run_scenario(scenario_path: Path, out: Path, overrides=(), scenario_text=None, meshcat_live: bool = False,
                  meshcat_host: str | None = None, meshcat_port: int | None = None, progress: bool = True) -> dict:
-    """Load and check, build, simulate, write outputs; returns the summary. Nothing is written unless the run
-    completes, and no viewer starts unless the checks pass."""
-    from dynaflow_drake.composition.scenario import dump_scenario  # pydrake: only for this command
-    from dynaflow_drake.composition.station import build_diagram  # pydrake: only for this command
-    from dynaflow_drake.composition import runner  # pydrake: only for this command
-    from dynaflow_drake.composition.runnable import load_runnable  # pydrake: only for this command
-    from dynaflow_drake.systems.visualization import make_meshcat  # pydrake: only for this command
+    """composition.runnable.run_scenario: load and check, build, simulate, write outputs; returns the summary."""
+    from dynaflow_drake.composition.runnable import run_scenario as run  # pydrake: only for this command
 
-    scenario = load_runnable(scenario_path, overrides, scenario_text)
-    meshcat = None
-    if meshcat_live:
-        meshcat = make_meshcat(meshcat_host or scenario.visualization.host, meshcat_port or scenario.visualization.port)
-    elif scenario.visualization.replay_html:
-        meshcat = make_meshcat("localhost", None)
-    built = build_diagram(scenario, meshcat=meshcat, progress=progress)
-    result = runner.simulate(built, progress=progress, live=meshcat_live)
-    summary = runner.summarize(built, result)
-    files = runner.write_outputs(out, built, result, summary, dump_scenario(scenario))
-    print(json.dumps({k: summary[k] for k in ("survived", "duration", "distance", "lateral_deviation", "mean_forward_speed",
-                                              "commanded_forward_speed", "realtime_factor", "planner_latency_ms_p50",
-                                              "planner_latency_ms_p95")}))
-    for name, path in files.items():
-        print(f"{name:>9}: {path}")
-    if meshcat_live:
-        print(f"meshcat: {meshcat.web_url()} (the recording replays there; Ctrl-C to quit)", flush=True)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-    return summary
+    return run(scenario_path, out, overrides, scenario_text, meshcat_live, meshcat_host, meshcat_port, progress)
 
 
 def _run(args) -> int:

@@ -7,7 +7,7 @@ core, an expert, or the hold), the command link (control.command_link), and one 
 tick's trunk wrench and each trial's edited model (composition.batched_plant). Every per-tick draw (noise, link,
 planner keys) is made beforehand by the same functions the Drake systems use. Observation and conditioning run in
 float64 as on the Drake path; network and plant in float32. Trials are judged as the Drake runner judges them
-(control.judge): the run stops at the first check that finds a failed state.
+(control.judge): the run stops at the first check that finds a failed or non-finite state (MJX's physics diverged).
 
 The compiled loop is a scan over CHUNK ticks, called chunk after chunk (one program for every duration, and a stop
 once every trial has stopped). Its records equal those of separately compiled steps and plans bit for bit for batches
@@ -52,6 +52,7 @@ class Rollout:
     fall_time: list
     base_height_min: np.ndarray
     distance: np.ndarray
+    failure: list  # per trial: None, or why it failed (a fall, or "physics diverged at t = ...")
 
 
 def check_scenario(scenario: sc.Scenario) -> None:
@@ -86,15 +87,15 @@ def _merge(parts: dict, groups: dict, B: int) -> Rollout:
     """The groups' rollouts in the trials' order; a group that stopped early is padded with its last tick."""
     T = max(r.states.shape[1] for r in parts.values())
     X, U = np.empty((B, T, S.STATE_DIM), np.float32), np.zeros((B, T - 1, S.ACTION_DIM), np.float32)
-    survived, fall, hmin, distance = np.zeros(B, bool), [None] * B, np.zeros(B), np.zeros(B)
+    survived, fall, hmin, distance, failure = np.zeros(B, bool), [None] * B, np.zeros(B), np.zeros(B), [None] * B
     for key, idx in groups.items():
         r = parts[key]
         X[idx] = np.pad(r.states, ((0, 0), (0, T - r.states.shape[1]), (0, 0)), mode="edge")
         U[idx, : r.actions.shape[1]] = r.actions
         survived[idx], hmin[idx], distance[idx] = r.survived, r.base_height_min, r.distance
         for j, b in enumerate(idx):
-            fall[b] = r.fall_time[j]
-    return Rollout(X, U, survived, fall, hmin, distance)
+            fall[b], failure[b] = r.fall_time[j], r.failure[j]
+    return Rollout(X, U, survived, fall, hmin, distance, failure)
 
 
 def _rollout(trials: list[sc.Scenario], realized: list, key: tuple, desc: str, progress: bool) -> Rollout:
@@ -131,7 +132,8 @@ def _rollout(trials: list[sc.Scenario], realized: list, key: tuple, desc: str, p
             X.append(np.asarray(Xc)[:n].transpose(1, 0, 2))
             U.append(np.asarray(Uc)[:n].transpose(1, 0, 2))
             for j in sorted(t for t in checks if k0 < t <= k0 + n):
-                new = ~stopped & S.failed(X[-1][:, j - k0 - 1], height, up_z)
+                x = X[-1][:, j - k0 - 1]
+                new = ~stopped & (S.failed(x, height, up_z) | ~np.isfinite(x).all(axis=-1))
                 stop[new], t_end[new] = j, checks[j]
                 stopped |= new
                 if stopped.all():
@@ -140,10 +142,7 @@ def _rollout(trials: list[sc.Scenario], realized: list, key: tuple, desc: str, p
             if end < ticks:
                 break
     X, U = np.concatenate(X, axis=1)[:, : end + 1], np.concatenate(U, axis=1)[:, :end]
-    outcomes = [judge.outcome(np.append(np.arange(stop[b]) * dt, t_end[b]), X[b, : stop[b] + 1], height, up_z)
-                for b in range(B)]
-    return Rollout(X, U, np.array([o["survived"] for o in outcomes]), [o["fall_time"] for o in outcomes],
-                   np.array([o["base_height_min"] for o in outcomes]), np.array([o["distance"] for o in outcomes]))
+    return Rollout(X, U, *judge.trials(X, stop, t_end, dt, height, up_z))
 
 
 def _chunk(inputs, k0: int, n: int):

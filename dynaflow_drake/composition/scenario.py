@@ -14,23 +14,32 @@ import dataclasses as dc
 import math
 import typing
 from pathlib import Path
+from typing import Annotated
 
 import yaml
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_data, yaml_load_typed
 
 from dynaflow_drake import yaml_input
-from dynaflow_drake.config_schema import DRAKE, check, describe, fail, hints, strip_optional, union_options
+from dynaflow_drake.config_schema import (DRAKE, NON_NEGATIVE, POSITIVE, SEED, Components, Range, check, describe, fail,
+                                          hints, quote, strip_optional, union_options, violation)
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.disturbances import registry
+from dynaflow_drake.disturbances.base import ANGLE, PUSH_N, SECONDS, TICKS, Uniform, bounds  # noqa: F401 (sc.PUSH_N, ...)
 from dynaflow_drake.disturbances.push import Push
 from dynaflow_drake.disturbances.registry import Disturbance
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import resolve_path
 from dynaflow_drake.hardware.config import Go1Hardware  # the `!Go1Hardware` robot is the hardware station's config
 from dynaflow_drake.robot import state as S
-from dynaflow_drake.robot.config import GO1, Go1Config
+from dynaflow_drake.robot.config import COMMAND_ENVELOPE, GO1, Go1Config
 
 FAILURE_CRITERIA = ("tracking", "push")  # -> Go1Config.fail_height_tracking / fail_height_push
+
+# Value rules of the fields below (config_schema): finite always, and within what a Go1 can mean; the disturbance
+# kinds' rules (SECONDS, TICKS, ANGLE, FACTOR, PUSH_N, NOISE, BIAS) are in disturbances.base.
+VELOCITY_COMMAND = Components(tuple((name, Range(lo, hi, unit)) for name, (lo, hi), unit in
+                                    zip(("v_x", "v_y", "omega_z"), COMMAND_ENVELOPE, ("m/s", "m/s", "rad/s"))),
+                              "the Go1's command envelope, robot.config.COMMAND_ENVELOPE")
 
 
 @dc.dataclass
@@ -38,8 +47,8 @@ class Observation:
     """What `state_estimated` is in simulation: the true state `latency_ticks` control ticks ago, plus
     zero-mean Gaussian noise with a standard deviation per state group (keys of robot.state.GROUPS)."""
 
-    latency_ticks: int = 0
-    noise_std: typing.Dict[str, float] = dc.field(default_factory=dict)
+    latency_ticks: Annotated[int, TICKS] = 0
+    noise_std: typing.Dict[str, Annotated[float, Range(0.0, 10.0)]] = dc.field(default_factory=dict)
 
 
 @dc.dataclass
@@ -48,8 +57,8 @@ class InitialState:
     below the floor (data.start_state)."""
 
     dataset: str = ""
-    trajectory: int = 0
-    step: int = 0
+    trajectory: Annotated[int, NON_NEGATIVE] = 0
+    step: Annotated[int, NON_NEGATIVE] = 0
 
 
 @dc.dataclass
@@ -61,6 +70,7 @@ class MujocoGo1:
     keyframe: str = "home"
     initial_state: typing.Optional[InitialState] = None
     observation: Observation = dc.field(default_factory=Observation)
+    action_scale: str = "default"  # a name of robot.config.ACTION_SCALES; must be the planner checkpoint's
 
 
 @dc.dataclass
@@ -77,6 +87,7 @@ class DrakeGo1:
     keyframe: str = "home"
     initial_state: typing.Optional[InitialState] = None
     observation: Observation = dc.field(default_factory=Observation)
+    action_scale: str = "default"  # a name of robot.config.ACTION_SCALES; must be the planner checkpoint's
     time_step: float = 0.001
     contact_model: str = "point"
     discrete_contact_approximation: str = "sap"
@@ -96,8 +107,8 @@ class PlannerConfig:
     """Where the trained DynaFlow planner comes from (see flow.planner.load_planner)."""
 
     checkpoint: str = "models/checkpoints/dynaflow_go1"
-    flow_steps: int = 1
-    fixed_noise_seed: typing.Optional[int] = None
+    flow_steps: Annotated[int, Range(1, 64)] = 1
+    fixed_noise_seed: typing.Optional[Annotated[int, SEED]] = None
 
 
 @dc.dataclass
@@ -110,22 +121,68 @@ class DynaFlow:
     (temporal ensembling; 1: the newest plan alone)."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
-    actions_per_plan: int = 5
-    replan_period: typing.Optional[float] = None
-    latency_ticks: int = 0
-    max_latency_ms: typing.Optional[float] = None
-    ensemble_plans: int = 1
+    actions_per_plan: Annotated[int, Range(1)] = 5
+    replan_period: typing.Optional[Annotated[float, Range(0.0, 60.0, "s", open="lo")]] = None
+    latency_ticks: Annotated[int, NON_NEGATIVE] = 0
+    max_latency_ms: typing.Optional[Annotated[float, POSITIVE]] = None
+    ensemble_plans: Annotated[int, Range(1)] = 1
+
+
+@dc.dataclass
+class StraightLine:
+    """The line through the chain's start position along its start heading."""
+
+
+@dc.dataclass
+class Waypoints:
+    """The polyline from the chain's start position through `points` ([forward, left] m in the start-heading frame),
+    continued along its last leg."""
+
+    points: typing.List[list[float]] = dc.field(default_factory=lambda: [[1.0, 0.0]])  # pydrake: an inner typing.List fails
+
+
+@dc.dataclass
+class PathKeeping:
+    """Each chain segment's command from the previous segment's planned end state (control.path_keeping): omega_z
+    steers the heading towards the path point `lookahead` m ahead (`heading_gain` rad/s per rad), v_x makes up the
+    lag behind the schedule's progress along the path (`progress_gain` m/s per m, at most `max_speed_change`); the
+    schedule's values plus these, omega_z clipped to +-max_yaw_rate, v_x to >= 0; v_y stays the schedule's."""
+
+    path: typing.Union[StraightLine, Waypoints] = dc.field(default_factory=StraightLine)
+    heading_gain: float = 4.0
+    lookahead: float = 1.0
+    progress_gain: float = 0.5
+    max_yaw_rate: float = 0.8
+    max_speed_change: float = 0.2
+
+    def check(self, need, key: str) -> None:
+        """Value checks; `need(cond, key, expected, got)` raises."""
+        for name in ("heading_gain", "progress_gain"):
+            v = getattr(self, name)
+            need(math.isfinite(v) and v >= 0, f"{key}.{name}", "a number >= 0", v)
+        for name in ("lookahead", "max_yaw_rate", "max_speed_change"):
+            v = getattr(self, name)
+            need(math.isfinite(v) and v > 0, f"{key}.{name}", "a number > 0", v)
+        if isinstance(self.path, Waypoints):
+            pts = self.path.points
+            ok = len(pts) > 0 and all(len(p) == 2 and all(map(math.isfinite, p)) for p in pts)
+            need(ok, f"{key}.path.points", "a list of [forward, left] pairs (m)", pts)
+            legs = zip([[0.0, 0.0]] + pts[:-1], pts)
+            need(all(math.dist(a, b) > 0 for a, b in legs), f"{key}.path.points",
+                 "points apart from each other and from the start [0, 0]", pts)
 
 
 @dc.dataclass
 class OpenLoopChain:
     """Open loop: `num_actions` actions built before the run by chaining plans (each segment starts at the
     previous segment's last planned state; `actions_per_segment` defaults to the planner horizon), then
-    played with no replanning."""
+    played with no replanning. Each segment's command: the schedule's (path_keeping null), or set by
+    `path_keeping` from the previous segment's planned end state."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
-    num_actions: int = 450
-    actions_per_segment: typing.Optional[int] = None
+    num_actions: Annotated[int, Range(1, 180_000)] = 450  # an hour of control ticks
+    actions_per_segment: typing.Optional[Annotated[int, Range(1)]] = None
+    path_keeping: typing.Optional[PathKeeping] = None
 
 
 @dc.dataclass
@@ -146,18 +203,18 @@ class CommandSegment:
     """From `start_time` on: gait name and velocity command (v_x, v_y, omega_z) in the base frame; the
     velocity ramps linearly from the previous segment's (zero before the first) over `ramp_time` s."""
 
-    start_time: float = 0.0
+    start_time: Annotated[float, SECONDS] = 0.0
     gait: str = "trot"
-    velocity: typing.List[float] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    ramp_time: float = 0.0
+    velocity: Annotated[typing.List[float], VELOCITY_COMMAND] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    ramp_time: Annotated[float, SECONDS] = 0.0
 
 
 @dc.dataclass
 class Corridor:
     """A straight corridor from the start pose along the initial heading, checked in summary.json."""
 
-    length: float = 4.0
-    width: float = 1.0
+    length: Annotated[float, Range(0.0, 1000.0, "m", open="lo")] = 4.0
+    width: Annotated[float, Range(0.0, 1000.0, "m", open="lo")] = 1.0
 
 
 @dc.dataclass
@@ -166,9 +223,9 @@ class Visualization:
     The live server (`dynaflow run --meshcat`) binds `host` (localhost unless you ask otherwise)."""
 
     replay_html: bool = True
-    publish_period: typing.Optional[float] = None
+    publish_period: typing.Optional[Annotated[float, Range(0.0, 3600.0, "s", open="lo")]] = None
     host: str = "localhost"
-    port: typing.Optional[int] = None
+    port: typing.Optional[Annotated[int, Range(1, 65535)]] = None
 
 
 @dc.dataclass
@@ -176,9 +233,10 @@ class Scenario:
     """One run: the robot, the controller and what it is commanded, disturbances, and outputs."""
 
     description: str = ""
-    random_seed: int = 0
-    duration: float = 5.0
-    target_realtime_rate: float = 0.0
+    inputs_made_by: str = ""  # the command that makes the files the scenario reads, named when one is missing
+    random_seed: Annotated[int, SEED] = 0
+    duration: Annotated[float, Range(0.0, 3600.0, "s", open="lo")] = 5.0
+    target_realtime_rate: Annotated[float, Range(0.0, 100.0)] = 0.0  # 0: as fast as possible
     failure: str = "tracking"
     stop_on_failure: bool = True
     robot: typing.Union[MujocoGo1, Go1Hardware, DrakeGo1] = dc.field(default_factory=MujocoGo1)
@@ -222,7 +280,7 @@ def load_scenario(path: str | Path | None = None, *, scenario_text: str | None =
     if scenario_text is not None:
         scenario = _load_layer(scenario_text, "--scenario-text", scenario, require_content=False)
     for item in overrides:
-        scenario = _load_layer(override_yaml(item, scenario), f"--set {item}", scenario, require_content=False)
+        scenario = _load_layer(override_yaml(item, scenario), f"--set {quote(item)}", scenario, require_content=False)
     validate(scenario, str(path) if path is not None else "scenario")
     return scenario
 
@@ -236,14 +294,14 @@ def override_yaml(item: str, scenario: Scenario) -> str:
     """YAML text for one `key.path=value` override; variant fields on the path keep their current tag."""
     key, sep, value = item.partition("=")
     if not sep or not key.strip():
-        raise UserInputError(f"--set {item}: expected key.path=value")
+        raise UserInputError(f"--set {quote(item)}: expected key.path=value")
     parts = key.strip().split(".")
     lines, obj, schema = [], scenario, Scenario
     for depth, name in enumerate(parts):
         fields = {f.name: f for f in dc.fields(schema)} if dc.is_dataclass(schema) else {}
         if name not in fields:
             prefix = ".".join(parts[:depth]) or "scenario"
-            raise UserInputError(f"--set {item}: {prefix} has no field {name!r} (expected one of {sorted(fields)})")
+            raise UserInputError(f"--set {quote(item)}: {prefix} has no field {quote(repr(name))} (expected one of {sorted(fields)})")
         ftype = hints(schema)[name]
         obj = getattr(obj, name)
         last = depth == len(parts) - 1
@@ -253,7 +311,7 @@ def override_yaml(item: str, scenario: Scenario) -> str:
         if obj is None and dc.is_dataclass(schema):  # an unset optional section, e.g. corridor
             obj = schema()
         if not last and not dc.is_dataclass(schema):
-            raise UserInputError(f"--set {item}: {'.'.join(parts[:depth + 1])} is not a mapping of fields")
+            raise UserInputError(f"--set {quote(item)}: {quote('.'.join(parts[:depth + 1]))} is not a mapping of fields")
     return "\n".join(lines) + "\n"
 
 
@@ -290,29 +348,36 @@ def robot_config(scenario: Scenario) -> Go1Config:
     robot = scenario.robot
     if isinstance(robot, (MujocoGo1, DrakeGo1)):
         model = resolve_path(robot.model, "robot.model", "MJCF model file")
-        return dc.replace(GO1, model_path=str(model), keyframe=robot.keyframe)
+        try:
+            return dc.replace(GO1, model_path=str(model), keyframe=robot.keyframe).with_action_scale(robot.action_scale)
+        except UserInputError as e:
+            raise UserInputError(f"robot.{e}") from None
     return GO1
 
 
-def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1) -> None:
-    """Check values and cross-field rules; raise UserInputError with the offending key."""
+def _needs(source: str):
+    """need(cond, key, expected, got): raise the one-line UserInputError of a failed check."""
     def need(cond: bool, key: str, expected: str, got) -> None:
         if not cond:
-            raise UserInputError(f"{source}: {key}: expected {expected}, got {got!r}")
+            raise UserInputError(f"{source}: {key}: expected {expected}, got {quote(repr(got))}")
 
-    need(math.isfinite(scenario.duration) and scenario.duration > 0, "duration", "a positive number of seconds", scenario.duration)
-    need(scenario.random_seed >= 0, "random_seed", "an integer >= 0", scenario.random_seed)
-    need(scenario.target_realtime_rate >= 0, "target_realtime_rate", ">= 0 (0: as fast as possible)", scenario.target_realtime_rate)
+    return need
+
+
+def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1) -> None:
+    """Check the fields' value rules (also of a scenario made in code) and the cross-field rules; raise
+    UserInputError with the offending key."""
+    need = _needs(source)
+    bad = violation(scenario)
+    if bad:
+        need(False, *bad)
     need(scenario.failure in FAILURE_CRITERIA, "failure", f"one of {list(FAILURE_CRITERIA)}", scenario.failure)
     if isinstance(scenario.robot, (MujocoGo1, DrakeGo1)):
         init = scenario.robot.initial_state
         if init is not None:
             need(bool(init.dataset), "robot.initial_state.dataset", "a dataset file (.npz or chunk folder)", init.dataset)
-        obs = scenario.robot.observation
-        need(obs.latency_ticks >= 0, "robot.observation.latency_ticks", ">= 0", obs.latency_ticks)
-        for group, std in obs.noise_std.items():
-            need(group in S.GROUPS, f"robot.observation.noise_std.{group}", f"a state group in {sorted(S.GROUPS)}", group)
-            need(std >= 0, f"robot.observation.noise_std.{group}", ">= 0", std)
+        for group in scenario.robot.observation.noise_std:
+            need(group in S.GROUPS, f"robot.observation.noise_std.{quote(group)}", f"a state group in {sorted(S.GROUPS)}", group)
     else:
         need(not scenario.disturbances, "disturbances", "an empty list with a hardware robot (pushes need !MujocoGo1)",
              f"{len(scenario.disturbances)} entries")
@@ -323,18 +388,10 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
     for i, seg in enumerate(scenario.commands):
         key = f"commands[{i}]"
         need(seg.gait in GAITS, f"{key}.gait", f"one of {list(GAITS)}", seg.gait)
-        need(len(seg.velocity) == 3, f"{key}.velocity", "3 values [v_x, v_y, omega_z]", seg.velocity)
-        need(seg.ramp_time >= 0, f"{key}.ramp_time", ">= 0", seg.ramp_time)
         need(seg.start_time > last, f"{key}.start_time", "strictly increasing start times", seg.start_time)
         last = seg.start_time
     need(scenario.commands[0].start_time <= 0, "commands[0].start_time", "0 (the first segment starts the run)", scenario.commands[0].start_time)
     validate_disturbances(scenario, need)
-    if scenario.corridor is not None:
-        need(scenario.corridor.length > 0 and scenario.corridor.width > 0, "corridor", "positive length and width",
-             f"length={scenario.corridor.length}, width={scenario.corridor.width}")
-    vis = scenario.visualization
-    if vis.publish_period is not None:
-        need(vis.publish_period > 0, "visualization.publish_period", "> 0 seconds", vis.publish_period)
 
 
 def _validate_controller(c, need, cfg: Go1Config) -> None:
@@ -343,23 +400,20 @@ def _validate_controller(c, need, cfg: Go1Config) -> None:
     if isinstance(c, Expert):
         need(bool(c.policy), "controller.policy", "an expert policy file or folder", c.policy)
         return
-    need(c.planner.flow_steps >= 1, "controller.planner.flow_steps", ">= 1", c.planner.flow_steps)
     if isinstance(c, DynaFlow):
-        need(c.actions_per_plan >= 1, "controller.actions_per_plan", ">= 1", c.actions_per_plan)
         if c.replan_period is not None:
             need(math.isclose(c.replan_period / cfg.control_dt, c.actions_per_plan), "controller.replan_period",
                  f"actions_per_plan * control_dt = {c.actions_per_plan * cfg.control_dt:g} s (or omit it)", c.replan_period)
-        need(0 <= c.latency_ticks <= c.actions_per_plan, "controller.latency_ticks", "between 0 and actions_per_plan", c.latency_ticks)
+        need(c.latency_ticks <= c.actions_per_plan, "controller.latency_ticks", "between 0 and actions_per_plan", c.latency_ticks)
         need(c.latency_ticks + c.actions_per_plan <= cfg.horizon, "controller.actions_per_plan",
              f"latency_ticks + actions_per_plan <= horizon ({cfg.horizon})", c.actions_per_plan)
         need(1 <= c.ensemble_plans <= cfg.horizon, "controller.ensemble_plans", f"between 1 and the horizon ({cfg.horizon})",
              c.ensemble_plans)
-        if c.max_latency_ms is not None:
-            need(c.max_latency_ms > 0, "controller.max_latency_ms", "> 0 (or null for no deadline)", c.max_latency_ms)
     else:
-        need(c.num_actions >= 1, "controller.num_actions", ">= 1", c.num_actions)
         if c.actions_per_segment is not None:
             need(1 <= c.actions_per_segment <= cfg.horizon, "controller.actions_per_segment", f"between 1 and the horizon ({cfg.horizon})", c.actions_per_segment)
+        if c.path_keeping is not None:
+            c.path_keeping.check(need, "controller.path_keeping")
 
 
 # ------------------------------------------------------------------------------ disturbances
@@ -371,7 +425,17 @@ def validate_disturbances(scenario: Scenario, need) -> None:
     seen = {}
     for i, d in enumerate(scenario.disturbances):
         key, kind = f"disturbances[{i}]", registry.kind_of(d)
-        kind.check(d, key, need)
+        check_disturbance(d, key, need)
+        if kind.NAME == "push":
+            lo, hi = bounds(d.start_time)
+            if isinstance(d.start_time, Uniform):
+                need(hi <= scenario.duration, f"{key}.start_time",
+                     f"a range within the scenario (duration {scenario.duration:g} s): a later push is never applied",
+                     f"!Uniform {{min: {lo}, max: {hi}}}")
+            else:
+                need(lo < scenario.duration, f"{key}.start_time",
+                     f"a time before the scenario's end (duration {scenario.duration:g} s): a later push is never applied",
+                     d.start_time)
         if not kind.REPEATABLE:
             need(kind.NAME not in seen, key, f"at most one {kind.NAME} entry (another is {seen.get(kind.NAME)})",
                  f"!{type(d).__name__}")
@@ -387,7 +451,11 @@ def validate_disturbances(scenario: Scenario, need) -> None:
 
 
 def check_disturbance(d, key: str, need) -> None:
-    """Value checks of one disturbance entry; `need(cond, key, expected, got)` raises."""
+    """Value checks of one disturbance entry (its fields' rules: finite numbers, seeds; then the kind's ranges and
+    sizes); `need(cond, key, expected, got)` raises."""
+    bad = violation(d, key)
+    if bad:
+        need(False, *bad)
     registry.kind_of(d).check(d, key, need)
 
 
@@ -396,12 +464,7 @@ def parse_disturbance(raw, source: str, key: str):
     value-checked like a scenario's entry; errors name `source` and `key`."""
     check(raw, Disturbance, key, source, scalars=DRAKE)
     entry = yaml_load_typed(schema=_DisturbanceEntry, data=_dump_entry(raw)).entry
-
-    def need(cond: bool, k: str, expected: str, got) -> None:
-        if not cond:
-            raise UserInputError(f"{source}: {k}: expected {expected}, got {got!r}")
-
-    check_disturbance(entry, key, need)
+    check_disturbance(entry, key, _needs(source))
     return entry
 
 

@@ -13,6 +13,20 @@ import typing
 
 import numpy as np
 
+from dynaflow_drake.config_schema import SEED, Range
+
+# Value rules of the kinds' fields (config_schema.Range): finite always, and within what a Go1 can mean.
+SECONDS = Range(0.0, 3600.0, "s")  # times within a run (an hour at most)
+TICKS = Range(0, 1000)  # control ticks of delay (20 s)
+ANGLE = Range(-360.0, 360.0, "deg")
+FACTOR = Range(0.0, 10.0)  # motor strength and torque-limit factors
+PUSH_N = Range(0.0, 1000.0, "N")  # a 1000 N push for 0.1 s gives the 12 kg trunk 8 m/s
+NOISE = {"joint_position": Range(0.0, math.pi, "rad"), "joint_velocity": Range(0.0, 50.0, "rad/s"),
+         "gyro": Range(0.0, 50.0, "rad/s"), "orientation": Range(0.0, math.pi, "rad"),
+         "base_velocity": Range(0.0, 10.0, "m/s")}  # per sensor noise channel: stds and |bias|
+BIAS = {ch: Range(-r.hi, r.hi, r.unit) for ch, r in NOISE.items()}
+Seed = typing.Optional[typing.Annotated[int, SEED]]  # an entry's own seed (None: from the scenario's random_seed)
+
 NOISE_STREAM, LINK_STREAM, ENTRY_STREAM = 2, 3, 1  # per-tick draw streams; an entry's own draw uses ENTRY_STREAM
 
 
@@ -53,14 +67,18 @@ def draw_per_joint(rng: np.random.Generator, v, n: int = 12) -> list[float]:
 
 
 def check_number(d, name: str, key: str, need, lo: float = -math.inf, hi: float = math.inf, integer: bool = False,
-                 positive: bool = False) -> None:
-    """A field holding a number or Uniform within [lo, hi] (positive: > lo), finite, integer-valued if asked."""
-    check_value(getattr(d, name), f"{key}.{name}", need, lo, hi, integer, positive)
+                 positive: bool = False, rule: Range | None = None) -> None:
+    """A field holding a number or Uniform within [lo, hi] (positive: > lo; `rule`: a Range giving them), finite,
+    integer-valued if asked."""
+    check_value(getattr(d, name), f"{key}.{name}", need, lo, hi, integer, positive, rule)
 
 
 def check_value(v, key: str, need, lo: float = -math.inf, hi: float = math.inf, integer: bool = False,
-                positive: bool = False) -> None:
-    """A number or Uniform within [lo, hi] (positive: > lo), finite, integer-valued if asked; `key` names it."""
+                positive: bool = False, rule: Range | None = None) -> None:
+    """A number or Uniform within [lo, hi] (positive: > lo; `rule`: a Range giving them), finite, integer-valued if
+    asked; `key` names it."""
+    if rule is not None:
+        lo, hi, positive = rule.lo, rule.hi, rule.open in ("lo", "both")
     a, b = bounds(v)
     ok = all(math.isfinite(x) and lo <= x <= hi and (not positive or x > lo) for x in (a, b)) and a <= b
     if integer:
@@ -71,15 +89,17 @@ def check_value(v, key: str, need, lo: float = -math.inf, hi: float = math.inf, 
     need(ok, key, f"{what} or !Uniform {{min, max}} with min <= max, each {rule}", shown)
 
 
-def check_per_joint(d, name: str, key: str, need, n: int, lo: float = -math.inf, may_be_empty: bool = False) -> None:
-    """A field holding 1 or n numbers (or none, if allowed), or one Uniform for every component, each >= lo."""
+def check_per_joint(d, name: str, key: str, need, n: int, lo: float = -math.inf, may_be_empty: bool = False,
+                    hi: float = math.inf) -> None:
+    """A field holding 1 or n numbers (or none, if allowed), or one Uniform for every component, each in [lo, hi]."""
     v = getattr(d, name)
     if isinstance(v, Uniform):
-        check_number(d, name, key, need, lo)
+        check_number(d, name, key, need, lo, hi)
         return
     sizes = (0, 1, n) if may_be_empty else (1, n)
-    need(len(v) in sizes and all(math.isfinite(x) and x >= lo for x in v), f"{key}.{name}",
-         f"1 or {n} numbers" + (f" >= {lo:g}" if lo > -math.inf else "") + " or !Uniform {min, max}", v)
+    rule = str(Range(lo, hi)) if lo > -math.inf or hi < math.inf else ""
+    need(len(v) in sizes and all(math.isfinite(x) and lo <= x <= hi for x in v), f"{key}.{name}",
+         f"1 or {n} numbers" + (f" {rule}" if rule else "") + " or !Uniform {min, max}", v)
 
 
 def numeric_fields(config) -> dict:

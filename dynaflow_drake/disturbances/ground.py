@@ -9,7 +9,7 @@ import typing
 import mujoco
 import numpy as np
 
-from dynaflow_drake.disturbances.base import Number, check_number, draw_float
+from dynaflow_drake.disturbances.base import ANGLE, Number, Seed, check_number, draw_float
 from dynaflow_drake.physics.model import FOOT_GEOMS
 
 NAME = "ground"
@@ -26,7 +26,7 @@ class Ground:
     friction: typing.Optional[Number] = None
     slope_deg: Number = 0.0
     slope_direction_deg: Number = 0.0
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = Ground
@@ -35,9 +35,9 @@ PROBE = Ground(0.5, 5.0, 30.0)
 
 def check(d: Ground, key: str, need) -> None:
     if d.friction is not None:
-        check_number(d, "friction", key, need, 0.0, positive=True)
+        check_number(d, "friction", key, need, 0.0, 10.0, positive=True)
     check_number(d, "slope_deg", key, need, 0.0, 45.0)
-    check_number(d, "slope_direction_deg", key, need)
+    check_number(d, "slope_direction_deg", key, need, rule=ANGLE)
 
 
 def draw(d: Ground, rng: np.random.Generator) -> Ground:

@@ -16,7 +16,7 @@ import typing
 import mujoco
 import numpy as np
 
-from dynaflow_drake.disturbances.base import Number, check_value, draw_float
+from dynaflow_drake.disturbances.base import Number, Seed, check_value, draw_float
 from dynaflow_drake.robot.config import JOINT_NAMES
 
 NAME = "joint_friction"
@@ -36,7 +36,7 @@ class JointFriction:
     damping: PerType = dc.field(default_factory=list)
     frictionloss: PerType = dc.field(default_factory=list)
     armature: PerType = dc.field(default_factory=list)
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = JointFriction

@@ -7,7 +7,8 @@ import typing
 
 import numpy as np
 
-from dynaflow_drake.disturbances.base import LINK_STREAM, Integer, Number, bounds, check_number, draw_float, draw_int
+from dynaflow_drake.disturbances.base import (LINK_STREAM, TICKS, Integer, Number, Seed, bounds, check_number, draw_float,
+                                             draw_int)
 
 NAME = "latency"
 REPEATABLE = False
@@ -27,7 +28,7 @@ class Latency:
     drop_probability: Number = 0.0
     late_probability: Number = 0.0
     late_ticks: Integer = 1
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = Latency
@@ -35,8 +36,8 @@ CONFIG = Latency
 
 def check(d: Latency, key: str, need) -> None:
     for name in ("observation_ticks", "actuation_ticks"):
-        check_number(d, name, key, need, 0.0, integer=True)
-    check_number(d, "late_ticks", key, need, 1.0, integer=True)
+        check_number(d, name, key, need, integer=True, rule=TICKS)
+    check_number(d, "late_ticks", key, need, 1.0, TICKS.hi, integer=True)
     check_number(d, "drop_probability", key, need, 0.0, 1.0)
     check_number(d, "late_probability", key, need, 0.0, 1.0)
     worst = bounds(d.drop_probability)[1] + bounds(d.late_probability)[1]

@@ -8,7 +8,7 @@ import typing
 import mujoco
 import numpy as np
 
-from dynaflow_drake.disturbances.base import PerJoint, check_per_joint, draw_per_joint
+from dynaflow_drake.disturbances.base import FACTOR, PerJoint, Seed, check_per_joint, draw_per_joint
 
 NAME = "motor_strength"
 REPEATABLE = False
@@ -22,7 +22,7 @@ class MotorStrength:
 
     strength: PerJoint = dc.field(default_factory=lambda: [1.0])
     torque_limit: PerJoint = dc.field(default_factory=lambda: [1.0])
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = MotorStrength
@@ -30,8 +30,8 @@ PROBE = MotorStrength([0.9] * 12, [0.9] * 12)  # changes every field the edit to
 
 
 def check(d: MotorStrength, key: str, need) -> None:
-    check_per_joint(d, "strength", key, need, 12, 0.0)
-    check_per_joint(d, "torque_limit", key, need, 12, 0.0)
+    check_per_joint(d, "strength", key, need, 12, FACTOR.lo, hi=FACTOR.hi)
+    check_per_joint(d, "torque_limit", key, need, 12, FACTOR.lo, hi=FACTOR.hi)
 
 
 def draw(d: MotorStrength, rng: np.random.Generator) -> MotorStrength:

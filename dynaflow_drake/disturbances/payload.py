@@ -9,7 +9,7 @@ import typing
 import mujoco
 import numpy as np
 
-from dynaflow_drake.disturbances.base import Number, Uniform, bounds, check_number, draw_float
+from dynaflow_drake.disturbances.base import Number, Seed, Uniform, bounds, check_number, draw_float
 from dynaflow_drake.physics.model import body_id
 
 NAME = "payload"
@@ -25,7 +25,7 @@ class Payload:
 
     mass: Number = 0.0
     com_offset: typing.List[Number] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = Payload
@@ -33,10 +33,10 @@ PROBE = Payload(1.0, [0.01, 0.01, 0.01])
 
 
 def check(d: Payload, key: str, need) -> None:
-    check_number(d, "mass", key, need, 0.0)
-    ok = len(d.com_offset) == 3 and all(math.isfinite(x) and lo <= hi for lo, hi in map(bounds, d.com_offset)
-                                        for x in (lo, hi))
-    need(ok, f"{key}.com_offset", "3 values (m), each a number or !Uniform {min, max}",
+    check_number(d, "mass", key, need, 0.0, 50.0)
+    ok = len(d.com_offset) == 3 and all(math.isfinite(x) and -1.0 <= x <= 1.0 and lo <= hi
+                                        for lo, hi in map(bounds, d.com_offset) for x in (lo, hi))
+    need(ok, f"{key}.com_offset", "3 values (m) in [-1, 1], each a number or !Uniform {min, max}",
          [f"!Uniform {{min: {v.min}, max: {v.max}}}" if isinstance(v, Uniform) else v for v in d.com_offset])
 
 

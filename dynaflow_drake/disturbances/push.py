@@ -8,7 +8,7 @@ import typing
 
 import numpy as np
 
-from dynaflow_drake.disturbances.base import Number, check_number, draw_float
+from dynaflow_drake.disturbances.base import ANGLE, PUSH_N, SECONDS, Number, Seed, check_number, draw_float
 
 NAME = "push"
 REPEATABLE = True  # a scenario may hold many pushes
@@ -24,17 +24,17 @@ class Push:
     duration: Number = 0.1
     magnitude: Number = 50.0
     direction_deg: Number = 90.0
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = Push
 
 
 def check(d: Push, key: str, need) -> None:
-    check_number(d, "start_time", key, need, 0.0)
-    check_number(d, "duration", key, need, 0.0, positive=True)
-    check_number(d, "magnitude", key, need, 0.0)
-    check_number(d, "direction_deg", key, need)
+    check_number(d, "start_time", key, need, rule=SECONDS)
+    check_number(d, "duration", key, need, 0.0, SECONDS.hi, positive=True)
+    check_number(d, "magnitude", key, need, rule=PUSH_N)
+    check_number(d, "direction_deg", key, need, rule=ANGLE)
 
 
 def draw(d: Push, rng: np.random.Generator) -> Push:

@@ -8,7 +8,8 @@ import typing
 import numpy as np
 
 from dynaflow_drake.control.observation import NOISE_CHANNELS, NOISE_DIM
-from dynaflow_drake.disturbances.base import NOISE_STREAM, Number, Uniform, check_number, check_per_joint, draw_float
+from dynaflow_drake.disturbances.base import (BIAS, NOISE, NOISE_STREAM, Number, Seed, Uniform, check_number, check_per_joint,
+                                             draw_float)
 
 NAME = "sensor_noise"
 REPEATABLE = False
@@ -35,17 +36,17 @@ class SensorNoise:
     gyro_bias: Bias = dc.field(default_factory=list)
     orientation_bias: Bias = dc.field(default_factory=list)
     base_velocity_bias: Bias = dc.field(default_factory=list)
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = SensorNoise
 
 
 def check(d: SensorNoise, key: str, need) -> None:
-    check_number(d, "scale", key, need, 0.0)
+    check_number(d, "scale", key, need, 0.0, 100.0)
     for ch, n, _ in NOISE_CHANNELS:
-        check_number(d, f"{ch}_std", key, need, 0.0)
-        check_per_joint(d, f"{ch}_bias", key, need, n, may_be_empty=True)
+        check_number(d, f"{ch}_std", key, need, rule=NOISE[ch])
+        check_per_joint(d, f"{ch}_bias", key, need, n, BIAS[ch].lo, may_be_empty=True, hi=BIAS[ch].hi)
 
 
 def draw(d: SensorNoise, rng: np.random.Generator) -> SensorNoise:

@@ -8,7 +8,7 @@ import typing
 
 import numpy as np
 
-from dynaflow_drake.disturbances.base import Number, check_number, draw_float
+from dynaflow_drake.disturbances.base import SECONDS, Number, Seed, check_number, check_value, draw_float
 
 NAME = "trunk_torque"
 REPEATABLE = False
@@ -23,7 +23,7 @@ class TrunkTorque:
     torque: typing.List[Number] = dc.field(default_factory=lambda: [0.0, 0.0, 0.0])
     start_time: Number = 0.0
     duration: Number = 1.0e9
-    seed: typing.Optional[int] = None
+    seed: Seed = None
 
 
 CONFIG = TrunkTorque
@@ -31,7 +31,9 @@ CONFIG = TrunkTorque
 
 def check(d: TrunkTorque, key: str, need) -> None:
     need(len(d.torque) == 3, f"{key}.torque", "3 values [roll, pitch, yaw] (N·m)", d.torque)
-    check_number(d, "start_time", key, need, 0.0)
+    for i, t in enumerate(d.torque):
+        check_value(t, f"{key}.torque[{i}]", need)
+    check_number(d, "start_time", key, need, rule=SECONDS)
     check_number(d, "duration", key, need, 0.0, positive=True)
 
 

@@ -32,4 +32,4 @@ def run_chunk(scenario: sc.Scenario, spec: Spec, config: Config, items: list[tup
     r = rollout_trials(trials, f"{config.method} {config.cell}", progress)
     wall = (time.perf_counter() - t0) / len(items)
     return [make_record(config, p, i, spec.draw_push(i), spec.trial_seed(i), r.survived[b], r.fall_time[b],
-                        r.base_height_min[b], r.distance[b], wall, BACKEND) for b, (p, i) in enumerate(items)]
+                        r.base_height_min[b], r.distance[b], wall, BACKEND, r.failure[b]) for b, (p, i) in enumerate(items)]
