@@ -9,6 +9,7 @@ by the next call with the same DIR, so a run stopped by --max-minutes continues 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -93,8 +94,6 @@ def retarget_clip(markers: Path, out: Path, end: int, progress: bool = True) -> 
 
 def train_model(dataset: Path, out: Path, config: str, steps: int | None, max_minutes: float | None, progress: bool = True) -> bool:
     """DIR/dynaflow trained to the config's steps (resumed where a run stopped); False if --max-minutes ran out first."""
-    import dataclasses
-
     from dynaflow_drake.flow.checkpoint import MANIFEST, read_manifest  # flax: only for training
     from dynaflow_drake.flow.config import TrainConfig  # flax: only for training
     from dynaflow_drake.flow.train import train  # JAX: only for training
