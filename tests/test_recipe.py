@@ -104,7 +104,7 @@ def test_authors_per_dimension_and_per_step_weights():
 @pytest.mark.parametrize("change,match", [
     ({"initial_state_noise": {"base_height": 0.1}}, "unknown parts"),
     ({"initial_state_noise": {"joint_position": -0.1}}, "finite half-widths"),
-    ({"initial_state_noise": {"joint_position": float("nan")}}, "finite half-widths"),
+    ({"initial_state_noise": {"joint_position": float("nan")}}, "initial_state_noise.joint_position: expected a finite number"),
     ({"gait_dropout": 1.0}, "gait_dropout"),
     ({"conditioning": "vision"}, "conditioning"),
     ({"conditioning": "proprioceptive", "command_error_input": True}, "command_error_input"),

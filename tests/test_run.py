@@ -87,7 +87,7 @@ def test_cli_error_has_no_traceback(tmp_path):
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [f"dynaflow: error: {bad}: controler: unknown key (expected one of: "
                                                "commands, controller, corridor, description, disturbances, duration, "
-                                               "failure, plots, random_seed, robot, stop_on_failure, target_realtime_rate, "
+                                               "failure, inputs_made_by, plots, random_seed, robot, stop_on_failure, target_realtime_rate, "
                                                "visualization)"]
     assert not (tmp_path / "out").exists()
 
