@@ -11,10 +11,10 @@ from dynaflow_drake.robot.config import REPO_ROOT, Go1Config
 SHIPPED_EXPERT = REPO_ROOT / "models" / "expert" / "expert_policy.npz"  # what --expert ppo loads
 # Named settings for `data generate --preset`; flags given on the command line override them.
 PRESETS = {
-    # command_rich switches gaits at v_x in [-1, 1.5] m/s, where the shipped expert (fine-tuned with mid-episode switches)
+    # command_rich switches gaits at v_x in [-1, 2] m/s, where the shipped expert (fine-tuned with mid-episode switches)
     # switches trot -> bound -> trot without a fall in 64 episodes (models/expert/gait_switch.json, docs/expert.md)
     "command_rich": {"expert": "ppo", "command_period": (0.5, 1.0), "standing_start_prob": 0.25, "gait_switch_prob": 0.2,
-                     "gait_switch_vx": (-1.0, 1.5)},
+                     "gait_switch_vx": (-1.0, 2.0)},
 }
 
 
