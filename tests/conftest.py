@@ -39,6 +39,32 @@ def mid_stride(cfg, home):
 
 
 @pytest.fixture(scope="session")
+def step_edited(cfg):
+    """step_edited(edits, x0, u) -> (MujocoGo1Plant's next state, MuJoCo's): one control step of the model edited
+    by disturbance `edits`, through the Drake plant and through MuJoCo's position actuators (what MJX steps)."""
+    import mujoco
+
+    from dynaflow_drake.disturbances import registry
+    from dynaflow_drake.physics.model import load_model
+    from dynaflow_drake.robot import state as S
+    from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant
+
+    def step(edits, x0, u):
+        m = registry.edit_model(load_model(cfg), edits)
+        d = mujoco.MjData(m)
+        d.qpos, d.qvel = x0[: S.NQ], x0[S.NQ:]
+        d.ctrl = cfg.action_to_target(u)
+        mujoco.mj_step(m, d, nstep=cfg.substeps)
+        plant = MujocoGo1Plant(cfg, x0, model=registry.edit_model(load_model(cfg), edits))
+        context = plant.CreateDefaultContext()
+        plant.GetInputPort("action").FixValue(context, u)
+        x = plant.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[: S.STATE_DIM]
+        return x, np.concatenate([d.qpos, d.qvel])
+
+    return step
+
+
+@pytest.fixture(scope="session")
 def random_action_dataset(cfg, home, tmp_path_factory):
     """8 standing-and-shifting trajectories of 40 steps (smoothed random actions from home, rolled out in MuJoCo C),
     saved as a dataset file: (path, Dataset). The evaluation and baseline tests share it."""

@@ -4,7 +4,6 @@ batched executor against the Drake diagram on shared seeds, friction-loss trials
 import dataclasses
 import re
 
-import mujoco
 import numpy as np
 import pytest
 
@@ -47,23 +46,12 @@ def test_edit_sets_each_joint_type_and_an_empty_entry_is_exact(cfg):
     assert jf.structure(dataclasses.replace(_entry(PLAYGROUND), scale=0.0)) is None  # no friction rows
 
 
-def test_the_plant_steps_the_edited_model_and_friction_slows_the_joints(cfg, mid_stride):
-    from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant
-
+def test_the_plant_steps_the_edited_model_and_friction_slows_the_joints(mid_stride, step_edited):
     u = np.random.default_rng(3).uniform(-1, 1, 12)
     states = []
     for text in (PLAYGROUND, "!JointFriction {}"):
-        edits = ((jf, jf.draw(_entry(text), np.random.default_rng(0))),)
-        m = registry.edit_model(load_model(cfg), edits)
-        d = mujoco.MjData(m)
-        d.qpos, d.qvel = mid_stride[: S.NQ], mid_stride[S.NQ:]
-        d.ctrl = cfg.action_to_target(u)
-        mujoco.mj_step(m, d, nstep=cfg.substeps)
-        plant = MujocoGo1Plant(cfg, mid_stride, model=registry.edit_model(load_model(cfg), edits))
-        context = plant.CreateDefaultContext()
-        plant.GetInputPort("action").FixValue(context, u)
-        x = plant.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[: S.STATE_DIM]
-        assert np.abs(x - np.concatenate([d.qpos, d.qvel])).max() < 1e-9
+        x, x_mujoco = step_edited(((jf, jf.draw(_entry(text), np.random.default_rng(0))),), mid_stride, u)
+        assert np.abs(x - x_mujoco).max() < 1e-9
         states.append(x)
     assert np.abs(states[0][S.JOINT_VEL]).sum() < np.abs(states[1][S.JOINT_VEL]).sum()  # dry friction brakes the joints
 

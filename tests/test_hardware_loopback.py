@@ -5,7 +5,6 @@ import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
@@ -19,6 +18,7 @@ from dynaflow_drake.hardware import codec
 from dynaflow_drake.hardware.config import GainPhase, Go1Hardware, SitDownPhase, WalkPhase
 from dynaflow_drake.hardware.emulator import EmulatedGo1
 from dynaflow_drake.hardware.go1_hardware import STATUS
+from dynaflow_drake.hardware.loopback_robot import LOOPBACK, LoopbackRobot
 from dynaflow_drake.hardware.safety import Fault, Phase
 from dynaflow_drake.hardware.station import hardware_simulator_config, make_hardware_station
 from dynaflow_drake.hardware.udp import Go1Link
@@ -26,54 +26,12 @@ from dynaflow_drake.physics.model import keyframe_state
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import REPO_ROOT
 
-LOOPBACK = "127.0.0.1"
 QUICK_START = {"stand_up": GainPhase(0.0), "hold": GainPhase(0.0)}  # straight to the walk phase
 
 
-class FakeRobot:
-    """A socket on loopback that answers every datagram with one valid LowState while `replying` is set."""
-
-    def __init__(self, cfg):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((LOOPBACK, 0))
-        self.sock.settimeout(0.05)
-        s = EmulatedGo1(cfg).low_state()
-        self.state_packet = codec.encode_low_state(s)
-        self.received: list[tuple[float, bytes]] = []
-        self.replying = threading.Event()
-        self.replying.set()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._serve, daemon=True)
-
-    @property
-    def port(self) -> int:
-        return self.sock.getsockname()[1]
-
-    def hw(self, **kw) -> Go1Hardware:
-        """A config for this robot; local_ip stays "auto" (resolves to 127.0.0.1), local_port 0 (free)."""
-        return Go1Hardware(robot_ip=LOOPBACK, robot_port=self.port, local_port=0, **kw)
-
-    def __enter__(self):
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join()
-        self.sock.close()
-
-    def _serve(self):
-        while not self._stop.is_set():
-            try:
-                data, peer = self.sock.recvfrom(4096)
-            except (socket.timeout, OSError):
-                continue
-            self.received.append((time.monotonic(), data))
-            if self.replying.is_set():
-                self.sock.sendto(self.state_packet, peer)
-
-    def commands(self) -> list[codec.LowCmd]:
-        return [codec.decode_low_cmd(d) for _, d in list(self.received)]
+def fake_robot(cfg) -> LoopbackRobot:
+    """A loopback robot answering with the emulator's standing LowState."""
+    return LoopbackRobot(codec.encode_low_state(EmulatedGo1(cfg).low_state()), poll_s=0.05)
 
 
 def wait_for(predicate, timeout=5.0):
@@ -85,7 +43,7 @@ def wait_for(predicate, timeout=5.0):
 
 
 def test_link_binds_only_the_configured_address_and_ignores_other_senders(cfg):
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         link = Go1Link(robot.hw(), cfg)
         link.open()
         try:
@@ -112,7 +70,7 @@ def test_link_binds_only_the_configured_address_and_ignores_other_senders(cfg):
 
 def test_socket_fuzz_forwards_nothing_and_the_link_keeps_running(cfg):
     rng = np.random.default_rng(0)
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         link = Go1Link(robot.hw(), cfg)
         link.start()
         try:
@@ -148,9 +106,11 @@ def test_socket_fuzz_forwards_nothing_and_the_link_keeps_running(cfg):
 
 def test_stale_state_sends_damping_on_the_next_cycle_over_the_wire(cfg):
     """Deterministic clock: cycles every 2 ms; the robot stops answering; the first cycle past the gap sends damping."""
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         hw = robot.hw(**QUICK_START, walk=WalkPhase(0.01))
-        link = Go1Link(hw, cfg)
+        # a clock of the link's own, so each state is timed by the test's `now` alone: with the real clock the
+        # link subtracts the datagram's real wait in the socket, which a loaded machine makes milliseconds long
+        link = Go1Link(hw, cfg, clock=time.perf_counter)
         link.open()
         try:
             t = 100.0
@@ -222,7 +182,7 @@ def _run_station(hw, cfg, seconds, sources):
 
 
 def test_nan_action_never_leaves_the_process(cfg):
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         hw = robot.hw(**QUICK_START, walk=WalkPhase(0.05), watchdog_gap_s=0.25)  # a shared CI box may stall > 10 ms
         action = np.zeros(12)
         action[7] = np.nan
@@ -238,7 +198,7 @@ def test_nan_action_never_leaves_the_process(cfg):
 
 
 def test_station_start_fails_clearly_when_the_robot_does_not_answer(cfg):
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         robot.replying.clear()
         hw = robot.hw(connect_timeout_s=0.2)
         with make_hardware_station(hw, cfg) as station:
@@ -250,7 +210,7 @@ def test_station_start_fails_clearly_when_the_robot_does_not_answer(cfg):
 
 
 def test_station_refuses_to_run_faster_than_real_time(cfg):
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         hw = robot.hw()
         with make_hardware_station(hw, cfg) as station:
             sim = Simulator(station)  # target_realtime_rate 0: as fast as possible
@@ -259,7 +219,7 @@ def test_station_refuses_to_run_faster_than_real_time(cfg):
 
 
 def test_estop_input_latches_damping(cfg):
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         hw = robot.hw(**QUICK_START, walk=WalkPhase(0.05), watchdog_gap_s=0.25)
         status, _ = _run_station(hw, cfg, 0.2, {"action": np.zeros(12), "estop": np.array([1.0])})
         cmds = robot.commands()
@@ -269,7 +229,7 @@ def test_estop_input_latches_damping(cfg):
 
 def test_external_base_state_feeds_state_estimated(cfg):
     base = np.array([1.0, 2.0, 0.3, 0.0, 0.0, 0.0, 1.0, 0.5, -0.5, 0.1, 0.0, 0.0, 0.2])
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         hw = robot.hw(base_state_source="external", watchdog_gap_s=0.25)
         _, X = _run_station(hw, cfg, 0.1, {"action": np.zeros(12), "base_state": base})
         joints = codec.decode_low_state(robot.state_packet).q[:12]
@@ -384,7 +344,7 @@ def test_process_link_reports_a_bad_address_as_user_input():
 
 def test_process_link_sends_damping_and_exits_when_the_diagram_process_dies(cfg):
     """A diagram process that starts the link, commands for 0.5 s and dies (os._exit: no cleanup at all)."""
-    with FakeRobot(cfg) as robot:
+    with fake_robot(cfg) as robot:
         code = ("import os, time, numpy as np\n"
                 "from dynaflow_drake.hardware.config import GainPhase, Go1Hardware\n"
                 "from dynaflow_drake.hardware.link_process import ProcessLink\n"

@@ -149,26 +149,15 @@ def test_plant_params_identity_is_exact_and_payload_is_physical(cfg):
     assert np.allclose(rot @ np.diag(m.body_inertia[t]) @ rot.T, expected, atol=1e-12)
 
 
-def test_plant_steps_the_edited_model_as_mujoco_does(cfg, mid_stride):
+def test_plant_steps_the_edited_model_as_mujoco_does(mid_stride, step_edited):
     """MujocoGo1Plant (its own PD law, scaled by the model's gain) against the edited model's position actuators
     (what MJX steps), for weak motors with reduced torque limits."""
-    from dynaflow_drake.systems.mujoco_plant import MujocoGo1Plant
-
     u = np.random.default_rng(3).uniform(-1, 1, 12)
     weak = motor_strength.MotorStrength(list(np.linspace(0.4, 0.9, 12)), [0.3])
     states = []
     for entry in (weak, motor_strength.MotorStrength([1.0], [1.0])):
-        edits = ((motor_strength, entry),)
-        m = registry.edit_model(load_model(cfg), edits)
-        d = mujoco.MjData(m)
-        d.qpos, d.qvel = mid_stride[: S.NQ], mid_stride[S.NQ:]
-        d.ctrl = cfg.action_to_target(u)
-        mujoco.mj_step(m, d, nstep=cfg.substeps)
-        plant = MujocoGo1Plant(cfg, mid_stride, model=registry.edit_model(load_model(cfg), edits))
-        context = plant.CreateDefaultContext()
-        plant.GetInputPort("action").FixValue(context, u)
-        x = plant.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()[: S.STATE_DIM]
-        assert np.abs(x - np.concatenate([d.qpos, d.qvel])).max() < 1e-9
+        x, x_mujoco = step_edited(((motor_strength, entry),), mid_stride, u)
+        assert np.abs(x - x_mujoco).max() < 1e-9
         states.append(x)
     assert np.abs(states[0] - states[1]).max() > 1e-2  # the weak motors matter
 

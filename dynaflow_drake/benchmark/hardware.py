@@ -14,7 +14,6 @@ import struct
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -25,10 +24,10 @@ from dynaflow_drake.hardware import codec
 from dynaflow_drake.hardware.config import GainPhase, Go1Hardware, WalkPhase
 from dynaflow_drake.hardware.crc import unitree_crc32
 from dynaflow_drake.hardware.link_process import ProcessLink
+from dynaflow_drake.hardware.loopback_robot import LOOPBACK, LoopbackRobot
 from dynaflow_drake.hardware.udp import REJECT_REASONS, Go1Link, parse_state_packet
 from dynaflow_drake.robot.config import GO1
 
-LOOPBACK = "127.0.0.1"
 BURST = 50  # fuzz packets between two waits for the receiver (keeps the socket buffer from overflowing)
 CATCH_UP_S = 1.0  # longest wait for the receiver to account for a burst (a kernel drop shows as seen < packets)
 FUZZ_KINDS = ("random", "truncated", "corrupted", "crc_valid_garbage", "wrong_level", "wrong_source")
@@ -136,35 +135,6 @@ def _seen(link: Go1Link) -> int:
     return link.counters["accepted"] + sum(link.counters[f"rejected_{r}"] for r in REJECT_REASONS)
 
 
-class _Responder:
-    """Answers each command with a valid state while `replying`; records (arrival time, packet)."""
-
-    def __init__(self):
-        self.sock = _udp()
-        self.sock.settimeout(0.01)
-        self.packet = _valid_state()
-        self.replying, self.stop = threading.Event(), threading.Event()
-        self.replying.set()
-        self.received: list[tuple[float, bytes]] = []
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-        self.thread.start()
-
-    def _serve(self):
-        while not self.stop.is_set():
-            try:
-                data, peer = self.sock.recvfrom(4096)
-            except (socket.timeout, OSError):
-                continue
-            self.received.append((time.monotonic(), data))
-            if self.replying.is_set():
-                self.sock.sendto(self.packet, peer)
-
-    def close(self):
-        self.stop.set()
-        self.thread.join()
-        self.sock.close()
-
-
 def bench_watchdog(trials: int) -> dict:
     """How long after the watchdog gap (default 10 ms) the link decides damping and the robot receives it.
 
@@ -175,22 +145,20 @@ def bench_watchdog(trials: int) -> dict:
     detect, on_wire = [], []
     gap, period = Go1Hardware().watchdog_gap_s, Go1Hardware().period
     for _ in tqdm(range(trials), desc="watchdog", leave=False):
-        responder = _Responder()
-        link = Go1Link(_hw(responder.sock.getsockname()[1], stand_up=GainPhase(0.0), hold=GainPhase(0.0),
-                           walk=WalkPhase(0.01)), GO1)
-        link.start()
-        try:
-            deadline = time.monotonic() + CATCH_UP_S
-            while link.counters["accepted"] < WARM_STATES and time.monotonic() < deadline:
+        with LoopbackRobot(_valid_state()) as responder:
+            link = Go1Link(_hw(responder.port, stand_up=GainPhase(0.0), hold=GainPhase(0.0), walk=WalkPhase(0.01)), GO1)
+            link.start()
+            try:
+                deadline = time.monotonic() + CATCH_UP_S
+                while link.counters["accepted"] < WARM_STATES and time.monotonic() < deadline:
+                    link.set_command(np.zeros(12), False)
+                    time.sleep(0.002)
                 link.set_command(np.zeros(12), False)
-                time.sleep(0.002)
-            link.set_command(np.zeros(12), False)
-            responder.replying.clear()
-            time.sleep(gap + 20 * period)
-            arrivals = np.array([t for t, _ in link.take_states()])
-        finally:
-            link.close()
-            responder.close()
+                responder.replying.clear()
+                time.sleep(gap + 20 * period)
+                arrivals = np.array([t for t, _ in link.take_states()])
+            finally:
+                link.close()
         servo_seen = False
         for t_recv, data in responder.received:
             damping = codec.decode_low_cmd(data).kp[0] == 0.0
@@ -216,19 +184,18 @@ def bench_busy_main_thread() -> dict:
     for label, interval, kind in (("thread_switch_interval_5ms", 0.005, Go1Link),
                                   ("thread_switch_interval_0.5ms", Go1Hardware().gil_switch_interval_s, Go1Link),
                                   ("process", default, ProcessLink)):
-        responder = _Responder()
-        link = kind(_hw(responder.sock.getsockname()[1], gil_switch_interval_s=interval), GO1)
-        sys.setswitchinterval(interval)
-        link.start()
-        try:
-            t_end, x = time.monotonic() + BUSY_SECONDS, 0
-            while time.monotonic() < t_end:
-                for i in range(1000):
-                    x += i * i
-        finally:
-            link.close()
-            responder.close()
-            sys.setswitchinterval(default)
+        with LoopbackRobot(_valid_state()) as responder:
+            link = kind(_hw(responder.port, gil_switch_interval_s=interval), GO1)
+            sys.setswitchinterval(interval)
+            link.start()
+            try:
+                t_end, x = time.monotonic() + BUSY_SECONDS, 0
+                while time.monotonic() < t_end:
+                    for i in range(1000):
+                        x += i * i
+            finally:
+                link.close()
+                sys.setswitchinterval(default)
         timing = link.report()["timing"]
         out[label] = {k: timing[k] for k in ("period_ms", "jitter_ms", "missed_deadlines")}
     return out
