@@ -5,7 +5,7 @@
 #   setsid nohup bash benchmarks/gpu_job.sh expert data train_dynaflow ... > /tmp/job/log 2>&1 &
 # Every stage writes under $JOB (default /tmp/job); `status` lines go to $JOB/status.
 # Stages: expert expert_eval data data_info wait_data bench bench_physics train_dynaflow train_sa train_vanilla
-#         bench_plan evaluate. Several copies may run at once on one GPU (they share $JOB/status);
+#         train_dynaflow_small (SMALL_CONFIG) bench_plan evaluate. Several copies may run at once on one GPU (they share $JOB/status);
 #         `wait_data` blocks until another copy has finished `data`.
 # GEN_ARGS: extra `data generate` flags (e.g. the generation preset); BASELINE_CONFIG: the baselines' training config
 # (default: CONFIG). INIT_FROM=models/checkpoints/NAME continues a shipped model (its weights and step,
@@ -38,6 +38,7 @@ for stage in "$@"; do
     bench_physics) $D bench physics --batch-sizes 1024 4096 8192 --no-grad --no-mujoco-c --repeats 5 > "$JOB/bench_physics.txt" ;;
     bench) $D bench physics --batch-sizes 1 256 1024 4096 > "$JOB/bench_physics.txt" && $D bench train --batch-size 1024 --steps 20 > "$JOB/bench_train.json" ;;
     train_dynaflow) $D train --dataset "$DATA" --config "${CONFIG:-default}" --method dynaflow ${STEPS:+--steps "$STEPS"} --out "$JOB/dynaflow" --max-minutes "$TRAIN_MINUTES" ${INIT_FROM:+--init-from "$INIT_FROM"} ;;
+    train_dynaflow_small) $D train --dataset "$DATA" --config "${SMALL_CONFIG:?}" --method dynaflow ${STEPS:+--steps "$STEPS"} --out "$JOB/dynaflow_small" --max-minutes "$TRAIN_MINUTES" ;;
     wait_data) until grep -q "end data rc=0" "$JOB/status"; do sleep 5; done ;;
     wait_baselines) until grep -q "end train_sa rc=0" "$JOB/status" && grep -q "end train_vanilla rc=0" "$JOB/status"; do sleep 5; done ;;
     train_sa) $D train --dataset "$DATA" --config "${BASELINE_CONFIG:-${CONFIG:-default}}" --method sa ${STEPS:+--steps "$STEPS"} --out "$JOB/sa" --max-minutes "$BASELINE_MINUTES" ;;

@@ -7,7 +7,8 @@ target_realtime_rate: 1.0
 robot: !Go1Hardware {}
 controller: !DynaFlow
   planner: {checkpoint: models/checkpoints/dynaflow_go1, flow_steps: 1}
-  actions_per_plan: 5
+  actions_per_plan: 2
+  ensemble_plans: 2
 commands:
 - {start_time: 0.0, gait: trot, velocity: [0.0, 0.0, 0.0]}
 - {start_time: 2.0, gait: trot, velocity: [0.5, 0.0, 0.0], ramp_time: 2.0}

@@ -8,8 +8,9 @@ failure: push
 robot: !MujocoGo1 {}
 controller: !DynaFlow
   planner: {checkpoint: models/checkpoints/dynaflow_go1, flow_steps: 1}
-  actions_per_plan: 5
-  replan_period: 0.1
+  actions_per_plan: 2
+  replan_period: 0.04
+  ensemble_plans: 2
 commands:
 - {start_time: 0.0, gait: trot, velocity: [1.0, 0.0, 0.0], ramp_time: 0.5}
 disturbances:

@@ -90,7 +90,7 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     assert [s.random_seed for s in switch] == [0, 1, 2]
     assert [(c.start_time, c.gait) for c in switch[0].commands] == [(0.0, "trot"), (2.0, "bound"), (4.0, "trot")]
     assert push[0].failure == "push" and push[0].disturbances[0].magnitude == 40.0 and push[0].duration == 4.0
-    assert push[0].controller.planner.checkpoint == ck and push[0].controller.actions_per_plan == 5
+    assert push[0].controller.planner.checkpoint == ck and push[0].controller.actions_per_plan == 2
     assert isinstance(corridor[0].controller, sc.OpenLoopChain) and corridor[0].controller.num_actions == 450
     assert corridor[0].controller.planner.checkpoint == ck and corridor[0].corridor.width == 1.0
     chain = G.corridor_chain()  # what results.json records of the corridor cells' chain
@@ -100,7 +100,7 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     assert faster[0].controller.actions_per_plan == 3 and G.controller() == G.CONTROLLER
     ensembled = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(1, 4))
     assert (ensembled[0].controller.actions_per_plan, ensembled[0].controller.ensemble_plans) == (1, 4)
-    assert push[0].controller.ensemble_plans == 1
+    assert push[0].controller.ensemble_plans == 2  # the shipped scenarios' 2-plan ensemble
 
 
 def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
@@ -139,7 +139,7 @@ def test_tiny_grid_writes_results_and_backends_agree(tmp_path):
     assert len(saved["trials"]) == 4 and saved["protocol"]["seeds"] == [0, 1]
     assert saved["protocol"]["checkpoints"][0]["step"] == json.loads((SMALL / "checkpoint.json").read_text())["step"] and len(saved["protocol"]["checkpoints"][0]["sha256"]) == 64
     assert "| trot vx=0.5 wz=+0.3 | small | 2/2 | – | 1.64 |" in (out / "table.md").read_text()  # 2 x 41 ticks
-    assert "Controller: 5 control ticks per plan (10 Hz replanning), 1 flow step(s)" in (out / "table.md").read_text()
+    assert "Controller: 2 control ticks per plan (25 Hz replanning), 1 flow step(s), latency 0 ticks, each action the mean of the last 2 plans'" in (out / "table.md").read_text()
     assert (out / "speed.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for b, d in zip(results["batched"]["trials"], results["drake"]["trials"]):
         assert (b["cell"], b["seed"], b["survived"], b["counted_ticks"]) == (d["cell"], d["seed"], d["survived"], d["counted_ticks"])

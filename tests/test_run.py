@@ -100,5 +100,5 @@ def test_closed_loop_trot_with_the_shipped_checkpoint_stays_up(tmp_path):
     assert res.returncode == 0, res.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["survived"] is True and summary["duration"] == pytest.approx(2.0)
-    assert summary["planner_status"]["plans"] == 20 and summary["planner_status"]["rejected_nonfinite"] == 0
+    assert summary["planner_status"]["plans"] == 50 and summary["planner_status"]["rejected_nonfinite"] == 0  # every 0.04 s
     assert summary["planner_latency_ms_p50"] > 0

@@ -27,10 +27,10 @@ def test_shipped_scenarios_load():
         assert s.description or path.stem not in ours, path
 
 
-def test_trot_scenario_is_the_papers_scheme():
+def test_shipped_scenarios_and_their_controller():
     s = sc.load_scenario(REPO_ROOT / "scenarios" / "trot_closed_loop.yaml")
     assert isinstance(s.controller, sc.DynaFlow) and isinstance(s.robot, sc.MujocoGo1)
-    assert (s.controller.actions_per_plan, s.controller.replan_period) == (5, 0.1)
+    assert (s.controller.actions_per_plan, s.controller.replan_period, s.controller.ensemble_plans) == (2, 0.04, 2)
     assert s.commands[0].velocity[0] == 1.5 and s.commands[0].gait == "trot"
     g = sc.load_scenario(REPO_ROOT / "scenarios" / "gait_transition.yaml")
     assert [c.gait for c in g.commands] == ["trot", "bound"] and all(c.velocity[0] == 1.5 for c in g.commands)
@@ -63,7 +63,7 @@ def test_set_overrides_keep_the_rest_and_go_through_tagged_fields(tmp_path):
                                           "duration=1.5", "robot.observation.latency_ticks=1"])
     assert isinstance(s.controller, sc.DynaFlow)
     assert (s.controller.planner.flow_steps, s.controller.latency_ticks, s.duration) == (4, 2, 1.5)
-    assert s.controller.actions_per_plan == 5 and s.controller.planner.checkpoint.endswith("dynaflow_go1")
+    assert s.controller.actions_per_plan == 2 and s.controller.planner.checkpoint.endswith("dynaflow_go1")
     assert s.robot.observation.latency_ticks == 1
     s = sc.load_scenario(base, overrides=["controller=!HoldPose {}"], scenario_text="{duration: 2, random_seed: 7}")
     assert isinstance(s.controller, sc.HoldPose) and (s.duration, s.random_seed) == (2.0, 7)

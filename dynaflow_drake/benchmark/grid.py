@@ -13,7 +13,8 @@ import dataclasses
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import REPO_ROOT, Go1Config
 
-CONTROLLER = {"actions_per_plan": 5, "latency_ticks": 0, "flow_steps": 1, "ensemble_plans": 1}  # 10 Hz replanning, as the shipped scenarios
+# 25 Hz replanning with a 2-plan temporal ensemble, as the shipped scenarios (the best of the shipped model's grid)
+CONTROLLER = {"actions_per_plan": 2, "latency_ticks": 0, "flow_steps": 1, "ensemble_plans": 2}
 RAMP_S = 1.0  # the command ramps from standing over this long
 SCENARIOS = REPO_ROOT / "scenarios"
 

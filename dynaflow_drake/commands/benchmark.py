@@ -31,11 +31,11 @@ def register(subparsers, bench) -> None:
     c.add_argument("--grid", choices=tuple(GRIDS), default="full", help="which grid (default full; quick runs in a few "
                    "minutes on a 2-core CPU with the 10.3 M model)")
     c.add_argument("--actions-per-plan", type=int, default=None, metavar="N",
-                   help="control ticks executed per plan in the tracking, switch and push cells (default 5: 10 Hz "
+                   help="control ticks executed per plan in the tracking, switch and push cells (default 2: 25 Hz "
                         "replanning, as the shipped scenarios; the corridor keeps its open loop)")
     c.add_argument("--ensemble-plans", type=int, default=None, metavar="M",
-                   help="average each tick's action over the last M plans (temporal ensembling; default 1: the newest "
-                        "plan alone)")
+                   help="average each tick's action over the last M plans (temporal ensembling; default 2, as the "
+                        "shipped scenarios; 1: the newest plan alone)")
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     c.set_defaults(func=_closed_loop)
@@ -48,8 +48,8 @@ def register(subparsers, bench) -> None:
     d.add_argument("--checkpoint", type=Path, required=True, help="a dynaflow or sa checkpoint folder")
     d.add_argument("--out", type=Path, required=True, help="output folder")
     d.add_argument("--grid", choices=tuple(GRIDS), default="full")
-    d.add_argument("--actions-per-plan", type=int, default=None, metavar="N", help="as for closed-loop (default 5)")
-    d.add_argument("--ensemble-plans", type=int, default=None, metavar="M", help="as for closed-loop (default 1)")
+    d.add_argument("--actions-per-plan", type=int, default=None, metavar="N", help="as for closed-loop (default 2)")
+    d.add_argument("--ensemble-plans", type=int, default=None, metavar="M", help="as for closed-loop (default 2)")
     d.add_argument("--per-trial", type=int, default=8, help="start states drawn per trial (default 8)")
     d.add_argument("--seconds", type=float, default=2.0, help="recorded seconds of each continuation (default 2)")
     d.add_argument("--expert", default="ppo", help="'ppo' (the shipped policy) or a policy path")
