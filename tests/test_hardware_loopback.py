@@ -332,7 +332,8 @@ def test_bench_fuzz_and_watchdog_figures_run_small():
         assert fuzz[path]["forwarded"] == 0 and fuzz[path]["crashes"] == 0
     assert fuzz["socket"]["seen"] == fuzz["socket"]["packets"] and fuzz["socket"]["faults"] == "NONE"
     watchdog = bench_watchdog(2)
-    assert watchdog["measured"] >= 1 and watchdog["decided_after_gap_us"]["p50"] > 0
+    decided, received = watchdog["decided_after_gap_us"], watchdog["received_after_gap_us"]
+    assert watchdog["measured"] >= 1 and 0 <= decided["p50"] <= received["p50"]  # the robot hears it after it is decided
 
 
 def test_process_link_reports_a_bad_address_as_user_input():

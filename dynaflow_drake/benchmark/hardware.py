@@ -138,9 +138,10 @@ def _seen(link: Go1Link) -> int:
 def bench_watchdog(trials: int) -> dict:
     """How long after the watchdog gap (default 10 ms) the link decides damping and the robot receives it.
 
-    The responder stops answering; L is the arrival of the last state read before the trip (a reply still
-    in flight, or one read late by a stalled host, may arrive after the trip; it does not count), E the cycle at which the
-    safety layer latched STALE_STATE, D the first damping packet's arrival at the responder.
+    The responder stops answering; L is the arrival of the state the safety layer held at the trip, E the cycle
+    at which it latched STALE_STATE, D the first damping packet's arrival at the responder. The layer trips only
+    when its newest state is older than the gap, so a state stamped within the gap before E was read after E (a
+    reply still in flight, or one a stalled host read late: its kernel time is earlier) and does not count.
     """
     detect, on_wire = [], []
     gap, period = Go1Hardware().watchdog_gap_s, Go1Hardware().period
@@ -159,16 +160,18 @@ def bench_watchdog(trials: int) -> dict:
                 arrivals = np.array([t for t, _ in link.take_states()])
             finally:
                 link.close()
-        servo_seen = False
-        for t_recv, data in responder.received:
+        servo_seen, t_recv = False, None
+        for t, data in responder.received:  # the first damping packet after servoing
             damping = codec.decode_low_cmd(data).kp[0] == 0.0
             servo_seen |= not damping
             if servo_seen and damping:
+                t_recv = t
                 break
         trips = [t for t, name, _ in link.safety.events if name == "STALE_STATE"]
-        if not servo_seen or not trips or not (arrivals < trips[0]).any():
+        held = arrivals[arrivals <= trips[0] - gap] if trips else arrivals[:0]
+        if t_recv is None or not held.size:
             continue
-        last = arrivals[arrivals < trips[0]].max()  # a state read after the trip (a stalled host) does not count
+        last = held.max()
         detect.append((trips[0] - last - gap) * 1e6)
         on_wire.append((t_recv - last - gap) * 1e6)
     return {"gap_ms": gap * 1e3, "cycle_ms": period * 1e3, "trials": trials, "measured": len(detect),
