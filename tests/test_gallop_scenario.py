@@ -121,6 +121,7 @@ def test_gallop_training_preset():
     c = TrainConfig.load("gallop")
     assert c.method == "dynaflow" and c.held_out_fraction == 0.0  # one clip: nothing to hold out
     assert c.model.d_model == TrainConfig.load("small").model.d_model and c.batch_size == 64
+    assert c.robot().action_scale == sc.robot_config(sc.load_scenario(GALLOP)).action_scale  # the demo's default trains for its scenario
 
 
 def test_mocap_compare_command(tmp_path, home, cfg, capsys):

@@ -67,3 +67,9 @@ def test_demo_refuses_bad_input_before_writing(clip_dir, arrays, tmp_path, capsy
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err
     assert [p.name for p in out.iterdir()] == ["gallop.npz"]
+
+
+def test_demo_default_config_trains_for_the_gallop_scenario(clip_dir):
+    from dynaflow_drake.benchmark.mocap_demo import check_demo
+
+    check_demo(clip_dir / "not_needed.txt", clip_dir, "gallop", None, 154, 10.0, None)  # no refusal: the preset's scale is the scenario's

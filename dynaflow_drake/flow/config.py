@@ -119,8 +119,9 @@ class TrainConfig:
         presets = {
             "default": {},
             "small": _SMALL,
-            # one retargeted clip (docs/mocap.md): no trajectory to hold out; a CPU-sized run
-            "gallop": {**_SMALL, "steps": 3500, "learning_rate": 5e-4, "held_out_fraction": 0.0},
+            # one retargeted clip (docs/mocap.md): no trajectory to hold out; a CPU-sized run; the action scale that
+            # reaches the clip's joint targets, as scenarios/gallop_mocap.yaml's robot has it
+            "gallop": {**_SMALL, "steps": 3500, "learning_rate": 5e-4, "held_out_fraction": 0.0, "action_scale": "gallop"},
             **FAST_PRESETS,
         }
         if spec in presets:
