@@ -168,8 +168,10 @@ def bench_watchdog(trials: int) -> dict:
                 t_recv = t
                 break
         trips = [t for t, name, _ in link.safety.events if name == "STALE_STATE"]
-        held = arrivals[arrivals <= trips[0] - gap] if trips else arrivals[:0]
-        if t_recv is None or not held.size:
+        if t_recv is None or not trips:
+            continue
+        held = arrivals[arrivals <= trips[0] - gap]
+        if not held.size:
             continue
         last = held.max()
         detect.append((trips[0] - last - gap) * 1e6)
