@@ -101,6 +101,10 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     ensembled = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(1, 4))
     assert (ensembled[0].controller.actions_per_plan, ensembled[0].controller.ensemble_plans) == (1, 4)
     assert push[0].controller.ensemble_plans == 2  # the shipped scenarios' 2-plan ensemble
+    assert push[0].controller.command_feedback is None  # the benchmark's default: no command feedback
+    fed = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(command_feedback=True))
+    assert fed[0].controller.command_feedback == sc.CommandFeedback()  # the scenarios' defaults (trot only)
+    assert G.controller(command_feedback=True)["command_feedback"]["gaits"] == ["trot"]
 
 
 def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):

@@ -238,11 +238,13 @@ def tiny_checkpoint(tmp_path_factory, arrays):
 
 
 def test_real_planner_grid_same_pushes_per_cell(tmp_path, tiny_checkpoint, capsys):
-    spec = (f"trials: 2\nseed: 5\npush: {{start_time: [0.2, 0.4]}}\ngrid: {{actions_per_plan: [2, 4], flow_steps: [1]}}\n"
-            f"methods: {{dynaflow: {tiny_checkpoint}}}\n")
+    """Also: --method replaces the spec's methods (whose checkpoint does not exist)."""
+    spec = ("trials: 2\nseed: 5\npush: {start_time: [0.2, 0.4]}\ngrid: {actions_per_plan: [2, 4], flow_steps: [1]}\n"
+            "methods: {sa: no/such/checkpoint}\n")
     (tmp_path / "mc.yaml").write_text(spec)
     rc = main(["montecarlo", str(REPO_ROOT / "scenarios" / "push_recovery.yaml"), "--spec", str(tmp_path / "mc.yaml"),
-               "--out", str(tmp_path / "out"), "--set", "duration=0.6", "--no-progress"])
+               "--method", f"dynaflow={tiny_checkpoint}", "--out", str(tmp_path / "out"), "--set", "duration=0.6",
+               "--no-progress"])
     assert rc == 0
     table = capsys.readouterr().out
     assert "apc=2,fs=1" in table and "apc=4,fs=1" in table
@@ -268,6 +270,20 @@ def test_method_key_must_match_the_checkpoint(tmp_path, tiny_checkpoint, capsys)
     assert main(["montecarlo", str(REPO_ROOT / "scenarios" / "push_recovery.yaml"), "--spec", str(tmp_path / "mc.yaml"),
                  "--out", str(tmp_path / "out"), "--no-progress"]) == 2
     assert "not a checkpoint (no checkpoint.json)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag, expected", [
+    ("sa={ck}", "--method sa: "), ("ppo={ck}", "--method ppo=...: unknown method 'ppo'"),
+    ("dynaflow", "--method: expected NAME=PATH, got 'dynaflow'"),
+])
+def test_bad_method_flag_is_one_line(flag, expected, tmp_path, tiny_checkpoint, capsys):
+    (tmp_path / "mc.yaml").write_text("methods: {dynaflow: no/such/checkpoint}\n")
+    rc = main(["montecarlo", str(REPO_ROOT / "scenarios" / "push_recovery.yaml"), "--spec", str(tmp_path / "mc.yaml"),
+               "--method", flag.format(ck=tiny_checkpoint), "--out", str(tmp_path / "out"), "--no-progress"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and expected in err
+    assert flag != "sa={ck}" or "was trained as 'dynaflow', expected 'sa'" in err
+    assert not (tmp_path / "out").exists()
 
 
 def test_ray_task_finds_or_unpacks_the_shipped_checkpoint(tmp_path, monkeypatch):

@@ -115,8 +115,10 @@ def corridor_chain() -> dict:
     return {"actions_per_segment": chain.actions_per_segment, "path_keeping": keep}
 
 
-def controller(actions_per_plan: int | None = None, ensemble_plans: int | None = None) -> dict:
-    """The benchmark's controller settings (CONTROLLER), with another replanning window and plan ensemble if given."""
+def controller(actions_per_plan: int | None = None, ensemble_plans: int | None = None,
+               command_feedback: bool = False) -> dict:
+    """The benchmark's controller settings (CONTROLLER), with another replanning window and plan ensemble if given,
+    and with `command_feedback` the scenarios' default CommandFeedback (its fields, as results.json records them)."""
     horizon = Go1Config.horizon  # the plans' length (every shipped checkpoint's)
     out = dict(CONTROLLER)
     for flag, value, unit in (("actions-per-plan", actions_per_plan, "control ticks per plan"),
@@ -126,6 +128,10 @@ def controller(actions_per_plan: int | None = None, ensemble_plans: int | None =
         if not 1 <= value <= horizon:
             raise UserInputError(f"--{flag}: expected 1..{horizon} {unit}, got {value}")
         out[flag.replace("-", "_")] = value
+    if command_feedback:
+        from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup
+
+        out["command_feedback"] = dataclasses.asdict(sc.CommandFeedback())
     return out
 
 
@@ -153,8 +159,15 @@ def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, contro
         return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
     base.controller = sc.DynaFlow(planner=sc.PlannerConfig(checkpoint, control["flow_steps"]),
                                   actions_per_plan=control["actions_per_plan"], latency_ticks=control["latency_ticks"],
-                                  ensemble_plans=control.get("ensemble_plans", 1))
+                                  ensemble_plans=control.get("ensemble_plans", 1),
+                                  command_feedback=_feedback(control.get("command_feedback")))
     return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
+
+
+def _feedback(fields: dict | None):
+    from dynaflow_drake.composition import scenario as sc
+
+    return None if fields is None else sc.CommandFeedback(**fields)
 
 
 def _validated(trials: list) -> list:

@@ -19,6 +19,8 @@ def table_markdown(results: dict) -> str:
              f"Controller: {c['actions_per_plan']} control ticks per plan ({1 / (c['actions_per_plan'] * p['control_dt']):.3g} Hz "
              f"replanning), {c['flow_steps']} flow step(s), latency {c['latency_ticks']} ticks"
              + (f", each action the mean of the last {c['ensemble_plans']} plans'" if c.get("ensemble_plans", 1) > 1 else "")
+             + (", command feedback (gain {gain}, band {band}, limit {limit}, gaits {gaits})".format(**c["command_feedback"])
+                if c.get("command_feedback") else "")
              + "; the corridor cells run "
              "their scenario's open-loop chain.", "",
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "

@@ -36,6 +36,9 @@ def register(subparsers, bench) -> None:
     c.add_argument("--ensemble-plans", type=int, default=None, metavar="M",
                    help="average each tick's action over the last M plans (temporal ensembling; default 2, as the "
                         "shipped scenarios; 1: the newest plan alone)")
+    c.add_argument("--command-feedback", action="store_true",
+                   help="condition each plan on the command plus an integral of its tracking error (the scenarios' "
+                        "default controller.command_feedback)")
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     c.set_defaults(func=_closed_loop)
@@ -68,7 +71,7 @@ def _closed_loop(args) -> int:
     from dynaflow_drake.benchmark.run import load_checkpoints, load_experts, run_benchmark  # pydrake, JAX: only for this command
     from dynaflow_drake.composition.scenario import parse_entry_text  # pydrake: only for this command
 
-    control = controller(args.actions_per_plan, args.ensemble_plans)
+    control = controller(args.actions_per_plan, args.ensemble_plans, args.command_feedback)
     named, experts = parse_checkpoints(args.checkpoint), parse_checkpoints(args.expert)
     if not named and not experts:
         raise UserInputError("expected at least one --checkpoint NAME=PATH or --expert NAME=POLICY")

@@ -48,16 +48,16 @@ def add_protocol_arguments(ev, windows: str = "held-out") -> None:
     ev.add_argument("--log-y", action="store_true", help="log-scale axes in the box plot")
 
 
-def parse_checkpoints(specs: list[str]) -> dict[str, Path]:
-    """{NAME: PATH} from 'NAME=PATH' strings, with one-line errors for malformed or repeated names."""
+def parse_checkpoints(specs: list[str], flag: str = "--checkpoint") -> dict[str, Path]:
+    """{NAME: PATH} from 'NAME=PATH' strings of option `flag`, with one-line errors for malformed or repeated names."""
     out: dict[str, Path] = {}
     for spec in specs:
         name, sep, path = spec.partition("=")
         if not sep or not name.strip() or not path.strip():
-            raise UserInputError(f"--checkpoint: expected NAME=PATH, got {spec!r}")
+            raise UserInputError(f"{flag}: expected NAME=PATH, got {spec!r}")
         name = name.strip()
         if name in out or name == DATA_LABEL:
-            raise UserInputError(f"--checkpoint: name {name!r} is {'reserved' if name == DATA_LABEL else 'given twice'}; pick distinct names")
+            raise UserInputError(f"{flag}: name {name!r} is {'reserved' if name == DATA_LABEL else 'given twice'}; pick distinct names")
         out[name] = Path(path.strip())
     return out
 

@@ -12,6 +12,8 @@ def register(subparsers, bench) -> None:
     p.add_argument("scenario", type=Path, help="scenario YAML (trot with failure: push)")
     p.add_argument("--spec", type=Path, default=None,
                    help="Monte Carlo spec YAML (default: <scenario dir>/montecarlo/<scenario file name>)")
+    p.add_argument("--method", dest="methods", action="append", default=[], metavar="NAME=PATH",
+                   help="a method (dynaflow or sa) and its checkpoint, replacing the spec's `methods` (repeatable)")
     p.add_argument("--trials", type=int, default=None, help="trials per configuration and sweep point (default: the spec's)")
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (drake backend, default 1) or Ray CPUs/tasks in flight (ray: local default 1, "
@@ -33,6 +35,7 @@ def register(subparsers, bench) -> None:
 
 
 def _cmd(args) -> int:
+    from dynaflow_drake.commands.eval import parse_checkpoints
     from dynaflow_drake.montecarlo.run import run_montecarlo  # pydrake: only for this command
 
     for name in ("trials", "workers", "chunk"):
@@ -42,8 +45,9 @@ def _cmd(args) -> int:
     if args.backend != "ray" and (args.address is not None or args.engine != "drake"):
         raise UserInputError("--address and --engine: only with --backend ray")
     out = args.out if args.out is not None else Path("runs") / "montecarlo" / args.scenario.stem
+    methods = parse_checkpoints(args.methods, "--method")
     summary, text = run_montecarlo(args.scenario, out, spec_path=args.spec, trials=args.trials, workers=args.workers,
-                                   overrides=args.overrides, progress=args.progress, backend=args.backend,
+                                   overrides=args.overrides, methods=methods, progress=args.progress, backend=args.backend,
                                    engine=args.engine, chunk=args.chunk, address=args.address)
     print(text)
     figures = "survival.png" + (" and curves.png" if "curves" in summary else "")

@@ -4,8 +4,9 @@ Each is a `Controller`: its state before the first tick (host arrays), per-tick 
 device arguments it reads, a hashable `key` (what its compiled loop depends on) and `act(state, k, seen, command,
 inputs_k, args) -> (state, u)`, traced into the executor's scan. `seen` (B, 37) float64 is the state the
 controller sees, `command` (4,) float64 the tick's [gait, v_x, v_y, omega_z]. !DynaFlow runs the planner's own
-sampling (FlowPlanner.sample_actions, one key per trial) through the receding-horizon core; !Expert its policy's
-act; !HoldPose the zero action.
+sampling (FlowPlanner.sample_actions, one key per trial) through the receding-horizon core, conditioned on the
+command plus control.command_feedback's correction when the controller has one; !Expert its policy's act; !HoldPose
+the zero action.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dynaflow_drake.composition import scenario as sc
+from dynaflow_drake.control import command_feedback as cf
 from dynaflow_drake.control import receding_horizon as rh
 from dynaflow_drake.data.conditioning import conditioning
 from dynaflow_drake.expert.policy import load_expert
@@ -65,29 +67,36 @@ def _dynaflow(ctrl: sc.DynaFlow, cfg: Go1Config, seeds: list[int], ticks: int) -
     rh.check_timing(planner.horizon, apc, latency, ctrl.ensemble_plans)
     plans = max(1, -(-ticks // apc))
     keys = np.array([[fixed if fixed is not None else rh.plan_key(s, j) for s in seeds] for j in range(plans)], np.uint32)
-    key = ("dynaflow", checkpoint, ctrl.planner.flow_steps, apc, latency, len(seeds))
-    state = rh.initial(len(seeds), planner.horizon, ctrl.ensemble_plans, dtype=np.float32)
+    key = ("dynaflow", checkpoint, ctrl.planner.flow_steps, apc, latency, len(seeds), cf.gains(ctrl.command_feedback))
+    state = (rh.initial(len(seeds), planner.horizon, ctrl.ensemble_plans, dtype=np.float32), cf.initial(len(seeds)))
     return Controller(key + (ctrl.ensemble_plans,), state, keys[np.arange(ticks) // apc], planner.params,
                       _dynaflow_act(cfg, *key[1:]))
 
 
 @functools.lru_cache(maxsize=16)
-def _dynaflow_act(cfg: Go1Config, checkpoint: str, flow_steps: int, apc: int, latency: int, batch: int):
-    """act(): on ticks k % apc == 0 a plan from what the trials see (conditioning in float64, the planner's sampling in
-    float32, trial b's noise from its key), submitted to the receding-horizon core; then the core's action."""
+def _dynaflow_act(cfg: Go1Config, checkpoint: str, flow_steps: int, apc: int, latency: int, batch: int,
+                  feedback: cf.Gains | None):
+    """act(): the command feedback's correction updated from what the trials see; on ticks k % apc == 0 a plan from
+    it (conditioning in float64, the planner's sampling in float32, trial b's noise from its key), submitted to the
+    receding-horizon core; then the core's action."""
     planner = _planner(checkpoint, flow_steps, cfg)
 
-    def act(plans, k, seen, command, key_row, params):
+    def act(state, k, seen, command, key_row, params):
+        plans, integral = state
+        gait = jnp.full((batch,), jnp.round(command[0]).astype(jnp.int32))
+        scheduled = jnp.tile(command[1:], (batch, 1))
+        integral = cf.update(integral, gait, scheduled, seen, feedback, cfg.control_dt, jnp)
+
         def replan(p):
-            gait = jnp.full((batch,), jnp.round(command[0]).astype(jnp.int32))
-            c = conditioning(seen, gait, jnp.tile(command[1:], (batch, 1)), jnp).astype(jnp.float32)
+            c = conditioning(seen, gait, scheduled + integral, jnp).astype(jnp.float32)
             x0 = seen.astype(jnp.float32).at[:, :2].set(0.0)  # the planner plans from the origin, as FlowPlanner does
             with jax.enable_x64(False):
                 actions, finite = planner.sample_actions(params, x0, c, key_row)
             return rh.submit(p, k, actions, finite, latency, jnp)  # a NaN/inf plan is not used
 
         plans = jax.lax.cond(k % apc == 0, replan, lambda p: p, plans)
-        return rh.action(plans, k, jnp)
+        plans, u = rh.action(plans, k, jnp)
+        return (plans, integral), u
 
     return act
 

@@ -112,13 +112,29 @@ class PlannerConfig:
 
 
 @dc.dataclass
+class CommandFeedback:
+    """An integral outer loop on the planner's command (control.command_feedback), per axis [v_x, v_y, omega_z]:
+    `gain` (1/s), the error `band` within which it integrates (m/s, rad/s) and the correction's `limit`; it acts
+    while the commanded gait is one of `gaits`."""
+
+    gain: Annotated[typing.List[float], Components(tuple((n, Range(0.0, 20.0, "1/s")) for n in ("v_x", "v_y", "omega_z")))] = \
+        dc.field(default_factory=lambda: [1.0, 1.0, 1.0])
+    band: Annotated[typing.List[float], Components(tuple((n, Range(0.0, 5.0)) for n in ("v_x", "v_y", "omega_z")))] = \
+        dc.field(default_factory=lambda: [0.3, 0.3, 0.3])
+    limit: Annotated[typing.List[float], Components(tuple((n, Range(0.0, 2.0)) for n in ("v_x", "v_y", "omega_z")))] = \
+        dc.field(default_factory=lambda: [0.3, 0.3, 0.3])
+    gaits: typing.List[str] = dc.field(default_factory=lambda: ["trot"])
+
+
+@dc.dataclass
 class DynaFlow:
     """Receding-horizon control: every `actions_per_plan` control ticks (= `replan_period` s, which may be
     omitted) a plan is computed from the tick's `state_estimated`; it takes effect `latency_ticks` ticks
     later and executes its actions [latency_ticks, latency_ticks + actions_per_plan). A plan with a
     NaN/inf, or whose wall-clock planning time exceeds `max_latency_ms` (if set), is discarded.
     `ensemble_plans` > 1: each tick's action is the mean of the last that many plans' actions for that tick
-    (temporal ensembling; 1: the newest plan alone)."""
+    (temporal ensembling; 1: the newest plan alone). `command_feedback`: plans are conditioned on the command plus an
+    integral of its tracking error (CommandFeedback; None: the command as scheduled)."""
 
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     actions_per_plan: Annotated[int, Range(1)] = 5
@@ -126,6 +142,7 @@ class DynaFlow:
     latency_ticks: Annotated[int, NON_NEGATIVE] = 0
     max_latency_ms: typing.Optional[Annotated[float, POSITIVE]] = None
     ensemble_plans: Annotated[int, Range(1)] = 1
+    command_feedback: typing.Optional[CommandFeedback] = None
 
 
 @dc.dataclass
@@ -409,6 +426,10 @@ def _validate_controller(c, need, cfg: Go1Config) -> None:
              f"latency_ticks + actions_per_plan <= horizon ({cfg.horizon})", c.actions_per_plan)
         need(1 <= c.ensemble_plans <= cfg.horizon, "controller.ensemble_plans", f"between 1 and the horizon ({cfg.horizon})",
              c.ensemble_plans)
+        if c.command_feedback is not None:
+            gaits = c.command_feedback.gaits
+            need(len(gaits) > 0 and set(gaits) <= set(GAITS), "controller.command_feedback.gaits",
+                 f"a non-empty list of {list(GAITS)}", gaits)
     else:
         if c.actions_per_segment is not None:
             need(1 <= c.actions_per_segment <= cfg.horizon, "controller.actions_per_segment", f"between 1 and the horizon ({cfg.horizon})", c.actions_per_segment)

@@ -16,7 +16,7 @@ from dynaflow_drake.montecarlo import report
 from dynaflow_drake.montecarlo.ray_backend import ENGINES, import_ray, run_ray
 from dynaflow_drake.montecarlo.runner import (RESULTS, append_results, check_meta, chunks, key_of, read_results, run_trials,
                                               trial_extra, trial_key, trial_scenario)
-from dynaflow_drake.montecarlo.spec import default_spec_path, load_spec
+from dynaflow_drake.montecarlo.spec import METHODS, default_spec_path, load_spec
 from dynaflow_drake.physics.model import load_model
 
 # drake: a Drake diagram per trial, in spawned workers; batched: one MJX batch per chunk; ray: chunks as Ray tasks
@@ -24,10 +24,11 @@ BACKENDS = ("drake", "batched", "ray")
 
 
 def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None, trials: int | None = None,
-                   workers: int | None = None, overrides=(), progress: bool = True, backend: str = "drake",
-                   engine: str = "drake", chunk: int | None = None, address: str | None = None) -> tuple[dict, str]:
+                   workers: int | None = None, overrides=(), methods: dict | None = None, progress: bool = True,
+                   backend: str = "drake", engine: str = "drake", chunk: int | None = None, address: str | None = None) -> tuple[dict, str]:
     """Run (or resume) the Monte Carlo of a scenario into `out`; returns (summary, printed table and timing).
 
+    methods: {method: checkpoint} replacing the spec's `methods` (None or empty: the spec's).
     engine: what runs a Ray task's chunk (drake or batched); chunk: (point, trial) items per batch or Ray task
     (batched default: all of a config's; Ray + drake default: 4); address: a Ray cluster (None: a local one)."""
     scenario_path, out = Path(scenario_path), Path(out)
@@ -52,8 +53,15 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
         check_scenario(scenario)
     spec_path = Path(spec_path) if spec_path is not None else default_spec_path(scenario_path)
     cfg = _robot(scenario, scenario_path)
-    spec = load_spec(spec_path, horizon=cfg.horizon, need_methods=not hold,
+    if hold and methods:
+        raise UserInputError("--method: a !HoldPose scenario has no planner; leave --method out")
+    spec = load_spec(spec_path, horizon=cfg.horizon, need_methods=not hold and not methods,
                      latency_ticks=0 if hold else scenario.controller.latency_ticks)
+    for m in methods or {}:
+        if m not in METHODS:
+            raise UserInputError(f"--method {m}=...: unknown method {m!r} (expected one of {list(METHODS)})")
+    if methods:
+        spec = dataclasses.replace(spec, methods={m: str(ck) for m, ck in methods.items()})
     if spec.push["magnitude"][1] > 0 and spec.push["start_time"][1] > scenario.duration:
         raise UserInputError(f"{spec_path}: push.start_time: expected a range within the scenario (duration "
                              f"{scenario.duration:g} s): a later push is never applied, got {spec.push['start_time']}")
@@ -61,12 +69,12 @@ def run_montecarlo(scenario_path: Path, out: Path, spec_path: Path | None = None
         raise UserInputError(f"{spec_path}: methods: a !HoldPose scenario has no planner; leave methods out")
     if hold and spec.latency_ticks is not None:
         raise UserInputError(f"{spec_path}: grid.latency_ticks: a !HoldPose scenario has no planner; leave it out")
-    methods = {}
+    resolved = {}
     for m, ck in spec.methods.items():
-        key = f"{spec_path}: methods.{m}"
-        methods[m] = str(resolve_checkpoint(ck, key))
-        _check_trained_method(Path(methods[m]), key, m)
-    spec = dataclasses.replace(spec, methods=methods)
+        key = f"--method {m}" if methods else f"{spec_path}: methods.{m}"
+        resolved[m] = str(resolve_checkpoint(ck, key))
+        _check_trained_method(Path(resolved[m]), key, m)
+    spec = dataclasses.replace(spec, methods=resolved)
     trials = trials if trials is not None else spec.trials
     configs, points = spec.configs(hold), spec.points()
     scenario.visualization.replay_html = False

@@ -7,7 +7,8 @@ writes is the one the plant applies over [t_k, t_k+1). The receding-horizon timi
 latency_ticks, fallback to the last good plan, the hold action 0) is control.receding_horizon's, the
 core the batched Monte Carlo backend runs too; on planning ticks this system calls planner.plan(x_k, c_k).
 latency_ticks = 0 is the ideal synchronous planner; ensemble_plans > 1 averages overlapping plans (the core's
-temporal ensembling).
+temporal ensembling); command_feedback conditions each plan on the command plus control.command_feedback's integral
+of its tracking error, updated every tick (discrete state, as the batched executor keeps it).
 
 A plan with a NaN/inf (states or actions), or one whose wall-clock time exceeds max_latency_ms, is
 discarded, counted and logged. The core's state and the counters live in discrete state (output
@@ -23,6 +24,7 @@ import time
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from dynaflow_drake.control import command_feedback as cf
 from dynaflow_drake.control import receding_horizon as rh
 from dynaflow_drake.control.receding_horizon import plan_key
 from dynaflow_drake.data.conditioning import conditioning
@@ -46,7 +48,7 @@ class DynaFlowPlanner(LeafSystem):
 
     def __init__(self, planner, cfg: Go1Config, actions_per_plan: int, latency_ticks: int = 0,
                  max_latency_ms: float | None = None, seed: int = 0, warm_up_state: np.ndarray | None = None,
-                 warm_up_command: np.ndarray | None = None, ensemble_plans: int = 1):
+                 warm_up_command: np.ndarray | None = None, ensemble_plans: int = 1, command_feedback=None):
         super().__init__()
         self.planner = planner
         self.cfg = cfg
@@ -57,6 +59,7 @@ class DynaFlowPlanner(LeafSystem):
         self.latency_ticks = latency_ticks
         self.max_latency_ms = max_latency_ms
         self.seed = seed
+        self.command_feedback = cf.gains(command_feedback)
         self.latencies_ms: list[float] = []
         self.events: list[tuple[float, str, str]] = []
         self.warm_up_ms: float | None = None
@@ -65,6 +68,7 @@ class DynaFlowPlanner(LeafSystem):
         self._plans = self.DeclareDiscreteState(rh.to_vector(self._plans0))  # no plan yet
         self._meta = self.DeclareDiscreteState(len(_META))
         self._action = self.DeclareDiscreteState(S.ACTION_DIM)
+        self._integral = self.DeclareDiscreteState(3)  # command_feedback's correction of [v_x, v_y, omega_z]
         self._state_in = self.DeclareVectorInputPort("state_estimated", S.STATE_DIM)
         self._command_in = self.DeclareVectorInputPort("command", COMMAND_SIZE)
         self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.control_dt, 0.0, self._update)
@@ -96,19 +100,28 @@ class DynaFlowPlanner(LeafSystem):
         plans = rh.from_vector(context.get_discrete_state(self._plans).get_value(), self._plans0)
         meta = context.get_discrete_state(self._meta).get_value().copy()
         k = int(meta[_M["tick"]])
+        integral = context.get_discrete_state(self._integral).get_value()
+        if self.command_feedback is not None:
+            x = np.asarray(self._state_in.Eval(context), dtype=float)
+            command = np.asarray(self._command_in.Eval(context), dtype=float)
+            integral = cf.update(integral[None], [int(round(command[0]))], command[None, 1:], x[None],
+                                 self.command_feedback, self.cfg.control_dt)[0]
         if rh.wants_plan(k, self.actions_per_plan):
-            actions, usable = self._request_plan(context, meta)
+            actions, usable = self._request_plan(context, meta, integral)
             plans = rh.submit(plans, k, actions[None], [usable], self.latency_ticks)
         plans, action = rh.action(plans, k)
         meta[_M["tick"]] = k + 1
         state.get_mutable_discrete_state(self._plans).SetFromVector(rh.to_vector(plans))
         state.get_mutable_discrete_state(self._meta).SetFromVector(meta)
         state.get_mutable_discrete_state(self._action).SetFromVector(action[0])
+        state.get_mutable_discrete_state(self._integral).SetFromVector(integral)
 
-    def _request_plan(self, context, meta: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Call the planner on this tick's inputs: (actions, usable); an unusable plan is counted and logged."""
+    def _request_plan(self, context, meta: np.ndarray, integral: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Call the planner on this tick's inputs, the command corrected by `integral`: (actions, usable); an
+        unusable plan is counted and logged."""
         x = np.asarray(self._state_in.Eval(context), dtype=float)
-        command = np.asarray(self._command_in.Eval(context), dtype=float)
+        command = np.array(self._command_in.Eval(context), dtype=float)
+        command[1:] += integral
         index = int(meta[_M["plans"]])
         meta[_M["plans"]] += 1
         t0 = time.perf_counter()
