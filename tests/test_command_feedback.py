@@ -24,7 +24,7 @@ def _moving(vx: float, wz: float = 0.0) -> np.ndarray:
 
 
 def test_update_integrates_within_the_band_and_clamps_to_the_limit():
-    g, dt = cf.gains(FEEDBACK), 0.02
+    g, dt = FEEDBACK.gains(), 0.02
     x = np.stack([_moving(0.8, 0.05), _moving(0.3)])
     command = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     trot, bound = 0, 1
@@ -64,7 +64,7 @@ def test_drake_planner_conditions_each_plan_on_the_corrected_command():
                          " commands: [{gait: trot, velocity: [0.7, 0.1, 0.2]}]")
     planner = CodedPlanner()
     _, result = _run(scenario, planner)
-    g, seen = cf.gains(scenario.controller.command_feedback), result.logs["state_estimated"]
+    g, seen = scenario.controller.command_feedback.gains(), result.logs["state_estimated"]
     integral, command = cf.initial(1), np.array([[0.7, 0.1, 0.2]])
     for k in range(len(seen)):
         integral = cf.update(integral, [0], command, seen[k][None], g, GO1.control_dt)

@@ -165,7 +165,7 @@ def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, contro
 
 
 def _feedback(fields: dict | None):
-    from dynaflow_drake.composition import scenario as sc
+    from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
 
     return None if fields is None else sc.CommandFeedback(**fields)
 

@@ -35,7 +35,7 @@ def register(subparsers, bench) -> None:
 
 
 def _cmd(args) -> int:
-    from dynaflow_drake.commands.eval import parse_checkpoints
+    from dynaflow_drake.commands.eval import parse_checkpoints  # commands.eval imports the evaluation (JAX): not at CLI startup
     from dynaflow_drake.montecarlo.run import run_montecarlo  # pydrake: only for this command
 
     for name in ("trials", "workers", "chunk"):

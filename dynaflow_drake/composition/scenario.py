@@ -22,7 +22,8 @@ from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_data, yaml
 from dynaflow_drake import yaml_input
 from dynaflow_drake.config_schema import (DRAKE, NON_NEGATIVE, POSITIVE, SEED, Components, Range, check, describe, fail,
                                           hints, quote, strip_optional, union_options, violation)
-from dynaflow_drake.data.conditioning import GAITS
+from dynaflow_drake.control import command_feedback as cf
+from dynaflow_drake.data.conditioning import GAITS, gait_id
 from dynaflow_drake.disturbances import registry
 from dynaflow_drake.disturbances.base import ANGLE, PUSH_N, SECONDS, TICKS, Uniform, bounds  # noqa: F401 (sc.PUSH_N, ...)
 from dynaflow_drake.disturbances.push import Push
@@ -124,6 +125,10 @@ class CommandFeedback:
     limit: Annotated[typing.List[float], Components(tuple((n, Range(0.0, 2.0)) for n in ("v_x", "v_y", "omega_z")))] = \
         dc.field(default_factory=lambda: [0.3, 0.3, 0.3])
     gaits: typing.List[str] = dc.field(default_factory=lambda: ["trot"])
+
+    def gains(self) -> cf.Gains:
+        """These numbers as the control core takes them (gait names as ids)."""
+        return cf.Gains(tuple(self.gain), tuple(self.band), tuple(self.limit), tuple(map(gait_id, self.gaits)))
 
 
 @dc.dataclass

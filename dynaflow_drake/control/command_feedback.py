@@ -17,24 +17,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dynaflow_drake.data.conditioning import gait_id
 from dynaflow_drake.robot import state as S
 
 
 class Gains(NamedTuple):
-    """A scenario CommandFeedback's numbers as tuples (hashable: part of a compiled loop's key)."""
+    """A scenario CommandFeedback's numbers as tuples (hashable: part of a compiled loop's key; its `gains()`)."""
 
     gain: tuple
     band: tuple
     limit: tuple
     gaits: tuple  # gait ids (data.conditioning.GAITS)
-
-
-def gains(feedback) -> Gains | None:
-    """The Gains of a scenario CommandFeedback (None: no feedback)."""
-    if feedback is None:
-        return None
-    return Gains(tuple(feedback.gain), tuple(feedback.band), tuple(feedback.limit), tuple(map(gait_id, feedback.gaits)))
 
 
 def measured(x, xp=np):

@@ -48,7 +48,8 @@ class DynaFlowPlanner(LeafSystem):
 
     def __init__(self, planner, cfg: Go1Config, actions_per_plan: int, latency_ticks: int = 0,
                  max_latency_ms: float | None = None, seed: int = 0, warm_up_state: np.ndarray | None = None,
-                 warm_up_command: np.ndarray | None = None, ensemble_plans: int = 1, command_feedback=None):
+                 warm_up_command: np.ndarray | None = None, ensemble_plans: int = 1,
+                 command_feedback: cf.Gains | None = None):
         super().__init__()
         self.planner = planner
         self.cfg = cfg
@@ -59,7 +60,7 @@ class DynaFlowPlanner(LeafSystem):
         self.latency_ticks = latency_ticks
         self.max_latency_ms = max_latency_ms
         self.seed = seed
-        self.command_feedback = cf.gains(command_feedback)
+        self.command_feedback = command_feedback
         self.latencies_ms: list[float] = []
         self.events: list[tuple[float, str, str]] = []
         self.warm_up_ms: float | None = None
