@@ -149,6 +149,10 @@ class DynaFlow:
     ensemble_plans: Annotated[int, Range(1)] = 1
     command_feedback: typing.Optional[CommandFeedback] = None
 
+    def feedback_gains(self) -> typing.Optional[cf.Gains]:
+        """The command feedback as the control core takes it (None: no feedback)."""
+        return None if self.command_feedback is None else self.command_feedback.gains()
+
 
 @dc.dataclass
 class StraightLine:

@@ -227,7 +227,7 @@ def build_diagram(scenario: sc.Scenario, planner=None, meshcat: Meshcat | None =
             planner, cfg, controller.actions_per_plan, controller.latency_ticks, controller.max_latency_ms,
             seed=scenario.random_seed, warm_up_state=x0 if warm else None,
             warm_up_command=command_at(segments, 0.0) if warm else None, ensemble_plans=controller.ensemble_plans,
-            command_feedback=None if controller.command_feedback is None else controller.command_feedback.gains()))
+            command_feedback=controller.feedback_gains()))
         b.Connect(_planner_input(b, station.GetOutputPort("state_estimated"), disturbances, x0, cfg),
                   system.GetInputPort("state_estimated"))
         b.Connect(commands.get_output_port(), system.GetInputPort("command"))

@@ -102,13 +102,15 @@ class DynaFlowPlanner(LeafSystem):
         meta = context.get_discrete_state(self._meta).get_value().copy()
         k = int(meta[_M["tick"]])
         integral = context.get_discrete_state(self._integral).get_value()
-        if self.command_feedback is not None:
+        planning = rh.wants_plan(k, self.actions_per_plan)
+        if planning or self.command_feedback is not None:  # the inputs are read once, and only where used
             x = np.asarray(self._state_in.Eval(context), dtype=float)
-            command = np.asarray(self._command_in.Eval(context), dtype=float)
+            command = np.array(self._command_in.Eval(context), dtype=float)
+        if self.command_feedback is not None:
             integral = cf.update(integral[None], [int(round(command[0]))], command[None, 1:], x[None],
                                  self.command_feedback, self.cfg.control_dt)[0]
-        if rh.wants_plan(k, self.actions_per_plan):
-            actions, usable = self._request_plan(context, meta, integral)
+        if planning:
+            actions, usable = self._request_plan(context.get_time(), x, command, meta, integral)
             plans = rh.submit(plans, k, actions[None], [usable], self.latency_ticks)
         plans, action = rh.action(plans, k)
         meta[_M["tick"]] = k + 1
@@ -117,11 +119,11 @@ class DynaFlowPlanner(LeafSystem):
         state.get_mutable_discrete_state(self._action).SetFromVector(action[0])
         state.get_mutable_discrete_state(self._integral).SetFromVector(integral)
 
-    def _request_plan(self, context, meta: np.ndarray, integral: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Call the planner on this tick's inputs, the command corrected by `integral`: (actions, usable); an
+    def _request_plan(self, t: float, x: np.ndarray, command: np.ndarray, meta: np.ndarray,
+                      integral: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Call the planner on this tick's state `x` and `command` corrected by `integral`: (actions, usable); an
         unusable plan is counted and logged."""
-        x = np.asarray(self._state_in.Eval(context), dtype=float)
-        command = np.array(self._command_in.Eval(context), dtype=float)
+        command = command.copy()
         command[1:] += integral
         index = int(meta[_M["plans"]])
         meta[_M["plans"]] += 1
@@ -132,7 +134,7 @@ class DynaFlowPlanner(LeafSystem):
         if actions is None:
             raise RuntimeError("planner.plan returned no actions")
         self._check_shapes(states, actions)
-        t, actions = context.get_time(), np.asarray(actions, dtype=float)
+        actions = np.asarray(actions, dtype=float)
         if not (np.isfinite(states).all() and np.isfinite(actions).all()):
             meta[_M["rejected_nonfinite"]] += 1
             self._event(t, "rejected_nonfinite", f"plan {index} contains NaN/inf; kept the last good plan")
