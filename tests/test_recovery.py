@@ -82,3 +82,32 @@ def test_coverage_is_zero_on_the_data_and_grows_away_from_it(random_action_datas
     np.savez(tmp_path / "bad.npz", state=inside)
     with pytest.raises(UserInputError, match="expected an array 'states'"):
         read_states(tmp_path / "bad.npz")
+
+
+def test_draw_ticks_takes_the_last_seconds_before_a_fall_only_where_asked():
+    from dynaflow_drake.benchmark.recovery import draw_ticks
+
+    rng = np.random.default_rng(0)
+    fell = np.zeros(100, bool)
+    fell[80:] = True  # first failed tick 80
+    stayed = np.zeros(100, bool)
+    uniform = draw_ticks(rng, fell, 400, first=25)
+    assert uniform.min() == 25 and uniform.max() == 79
+    near = draw_ticks(rng, fell, 400, first=25, before_fall=10)
+    assert near.min() == 70 and near.max() == 79
+    assert draw_ticks(rng, stayed, 400, first=25, before_fall=10).min() == 25  # no fall: the whole run
+    assert draw_ticks(rng, stayed, 400, first=25, before_fall=10).max() == 99
+    assert draw_ticks(rng, fell, 400, first=75, before_fall=30).min() == 75  # never before `first`
+    early = np.zeros(100, bool)
+    early[20:] = True
+    assert draw_ticks(rng, early, 4, first=25, before_fall=10) is None  # fell before `first`
+
+
+def test_recovery_data_refuses_a_non_positive_before_fall(tmp_path, capsys):
+    from dynaflow_drake.cli import main
+
+    rc = main(["benchmark", "recovery-data", "--checkpoint", "models/checkpoints/dynaflow_go1", "--out",
+               str(tmp_path / "r"), "--before-fall", "-1"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.splitlines() == ["dynaflow: error: --before-fall: expected seconds > 0, got -1.0"]
+    assert not (tmp_path / "r").exists()

@@ -55,6 +55,9 @@ def register(subparsers, bench) -> None:
     d.add_argument("--ensemble-plans", type=int, default=None, metavar="M", help="as for closed-loop (default 2)")
     d.add_argument("--per-trial", type=int, default=8, help="start states drawn per trial (default 8)")
     d.add_argument("--seconds", type=float, default=2.0, help="recorded seconds of each continuation (default 2)")
+    d.add_argument("--before-fall", type=float, default=None, metavar="S",
+                   help="a trial that fell draws its states from the last S seconds before the fall (default: "
+                        "uniform over the whole run, like a trial that stayed up)")
     d.add_argument("--expert", default="ppo", help="'ppo' (the shipped policy) or a policy path")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
@@ -91,10 +94,12 @@ def _recovery_data(args) -> int:
 
     if args.per_trial < 1 or not args.seconds > 0:
         raise UserInputError(f"--per-trial >= 1 and --seconds > 0 expected, got {args.per_trial}, {args.seconds}")
+    if args.before_fall is not None and not args.before_fall > 0:
+        raise UserInputError(f"--before-fall: expected seconds > 0, got {args.before_fall}")
     control = controller(args.actions_per_plan, args.ensemble_plans)
     expert = get_expert(resolve_expert(args.expert), GO1)
     counts = recovery_data(args.checkpoint, expert, args.out, GRIDS[args.grid], control, args.per_trial, args.seconds,
-                           args.seed, args.progress)
+                           args.seed, args.before_fall, args.progress)
     print(json.dumps(counts))
     print(f"wrote {args.out}/recovery.npz and {args.out}/closed_loop_states.npz")
     return 0
