@@ -67,8 +67,7 @@ def _dynaflow(ctrl: sc.DynaFlow, cfg: Go1Config, seeds: list[int], ticks: int) -
     rh.check_timing(planner.horizon, apc, latency, ctrl.ensemble_plans)
     plans = max(1, -(-ticks // apc))
     keys = np.array([[fixed if fixed is not None else rh.plan_key(s, j) for s in seeds] for j in range(plans)], np.uint32)
-    feedback = ctrl.feedback_gains()
-    key = ("dynaflow", checkpoint, ctrl.planner.flow_steps, apc, latency, len(seeds), feedback)
+    key = ("dynaflow", checkpoint, ctrl.planner.flow_steps, apc, latency, len(seeds), ctrl.feedback_gains())
     state = (rh.initial(len(seeds), planner.horizon, ctrl.ensemble_plans, dtype=np.float32), cf.initial(len(seeds)))
     return Controller(key + (ctrl.ensemble_plans,), state, keys[np.arange(ticks) // apc], planner.params,
                       _dynaflow_act(cfg, *key[1:]))

@@ -105,7 +105,7 @@ class DynaFlowPlanner(LeafSystem):
         planning = rh.wants_plan(k, self.actions_per_plan)
         if planning or self.command_feedback is not None:  # the inputs are read once, and only where used
             x = np.asarray(self._state_in.Eval(context), dtype=float)
-            command = np.array(self._command_in.Eval(context), dtype=float)
+            command = np.asarray(self._command_in.Eval(context), dtype=float)
         if self.command_feedback is not None:
             integral = cf.update(integral[None], [int(round(command[0]))], command[None, 1:], x[None],
                                  self.command_feedback, self.cfg.control_dt)[0]
