@@ -78,6 +78,18 @@ def test_pool_weights_by_counted_ticks():
     assert p["vx_rms_error"] == pytest.approx(math.sqrt((10 * 0.01 + 30 * 0.09) / 40))
     assert p["vx_mean_error"] == pytest.approx(-(10 * 0.1 + 30 * 0.3) / 40)
     assert p["drift_abs"] == pytest.approx(0.2)
+    assert p["tracked"] == 2  # both survivors within 0.3 m/s
+
+
+def test_standing_up_is_not_tracking():
+    """A trial that survives a 2 m/s command by standing (v_x error -1.98) counts as survived, not as tracked."""
+    def trial(vx_error, survived=True):
+        return {"survived": survived, "fall_time": None if survived else 3.0, "counted_ticks": 100, "drift": 0.0,
+                "contact_score": 0.1, "vx_achieved": 2.0 + vx_error, **{f"{a}_{k}_error": 0.0 for a in M.AXES for k in ("mean", "rms")},
+                "vx_mean_error": vx_error}
+
+    p = M.pool([trial(-1.98), trial(-0.29), trial(0.31), trial(0.0, survived=False)])
+    assert (p["survived"], p["tracked"]) == (3, 1)
 
 
 def test_grids_have_the_documented_cells_and_valid_trials():
@@ -105,6 +117,9 @@ def test_grids_have_the_documented_cells_and_valid_trials():
     fed = G.trial_scenarios(quick[5], grid, ck, "dynaflow", G.controller(command_feedback=True))
     assert fed[0].controller.command_feedback == sc.CommandFeedback()  # the scenarios' defaults (trot only)
     assert G.controller(command_feedback=True)["command_feedback"]["gaits"] == ["trot"]
+    two_steps = G.controller(flow_steps=2)
+    assert [s.controller.planner.flow_steps for s in (G.trial_scenarios(quick[5], grid, ck, "dynaflow", two_steps)[0],
+                                                      G.trial_scenarios(quick[6], grid, ck, "dynaflow", two_steps)[0])] == [2, 2]
 
 
 def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
@@ -115,6 +130,9 @@ def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
     assert main(args + ["--ensemble-plans", "0"]) == 2
     err = capsys.readouterr().err
     assert "--ensemble-plans: expected 1..16 plans averaged, got 0" in err and err.count("\n") == 1
+    assert main(args + ["--flow-steps", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--flow-steps: expected >= 1 integration steps per plan, got 0" in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
 
 
@@ -142,7 +160,7 @@ def test_tiny_grid_writes_results_and_backends_agree(tmp_path):
     assert [r["cell"] for r in saved["cells"]] == ["trot vx=0.5", "trot vx=0.5 wz=+0.3"]
     assert len(saved["trials"]) == 4 and saved["protocol"]["seeds"] == [0, 1]
     assert saved["protocol"]["checkpoints"][0]["step"] == json.loads((SMALL / "checkpoint.json").read_text())["step"] and len(saved["protocol"]["checkpoints"][0]["sha256"]) == 64
-    assert "| trot vx=0.5 wz=+0.3 | small | 2/2 | – | 1.64 |" in (out / "table.md").read_text()  # 2 x 41 ticks
+    assert "| trot vx=0.5 wz=+0.3 | small | 2/2 | 2/2 | – | 1.64 |" in (out / "table.md").read_text()  # 2 x 41 ticks
     assert "Controller: 2 control ticks per plan (25 Hz replanning), 1 flow step(s), latency 0 ticks, each action the mean of the last 2 plans'" in (out / "table.md").read_text()
     assert (out / "speed.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for b, d in zip(results["batched"]["trials"], results["drake"]["trials"]):
@@ -187,7 +205,7 @@ def test_the_table_has_the_chains_rows():
     from dynaflow_drake.benchmark.report import table_markdown
 
     keys = {f"{a}_{k}_error": None for a in M.AXES for k in ("mean", "rms")}
-    row = {"cell": "corridor trot", "checkpoint": "D", "kind": "corridor", "trials": 10, "survived": 9, "mean_fall_time": 3.0,
+    row = {"cell": "corridor trot", "checkpoint": "D", "kind": "corridor", "trials": 10, "survived": 9, "tracked": 6, "mean_fall_time": 3.0,
            "counted_ticks": 0, "drift_abs": None, "contact_score": None, **keys, "corridor_passed": 7, "corridor_reached": 8,
            "corridor_inside": 9, "planned_corridor_passed": 10, "corridor_max_lateral_mean": 0.1, "corridor_max_lateral_worst": 0.6,
            "divergence_max_xy_mean": 0.25, "divergence_max_xy_worst": 1.5, "divergence_final_xy_mean": 0.2,
@@ -198,3 +216,4 @@ def test_the_table_has_the_chains_rows():
     table = table_markdown({"protocol": protocol, "cells": [row], "wall_s": 1.0})
     assert "Open-loop chains (12 actions per segment, path keeping on a StraightLine path)" in table
     assert "| corridor trot | D | 9/10 | 8/10 | 9/10 | 7/10 | 10/10 | 0.100 / 0.600 | 0.250 / 1.500 | 0.200 / 1.250 |" in table
+    assert "| corridor trot | D | 9/10 | 6/10 | 3.00 |" in table and "D: survived 9/10, tracked 6/10." in table

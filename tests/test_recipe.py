@@ -2,6 +2,7 @@
 proprioceptive conditioning, per-step and per-dimension weights; each off by default."""
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -13,7 +14,7 @@ from dynaflow_drake.flow.checkpoint import save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.model import network_input
 from dynaflow_drake.flow.planner import load_planner
-from dynaflow_drake.flow.train import fit_normalizers, Trainer
+from dynaflow_drake.flow.train import fit_normalizers, loss_fn, Trainer, window_mask
 from dynaflow_drake.robot import state as S
 
 NOISE = {"joint_position": 0.05, "base_linear_velocity": 0.1, "base_angular_velocity": 0.25}  # the authors' magnitudes
@@ -101,6 +102,55 @@ def test_authors_per_dimension_and_per_step_weights():
     np.testing.assert_allclose(w[1, S.JOINT_VEL], 0.1)
 
 
+def test_gait_state_weights_override_the_bound_windows_only():
+    config = TrainConfig.from_dict({"state_weights": {"base_xy": 8.0, "roll_pitch": 0.5},
+                                    "gait_state_weights": {"bound": {"orientation": 50.0, "joint_velocity": 0.1}}})
+    trot, bound, gallop = config.gait_weights()
+    np.testing.assert_array_equal(trot, config.weights())
+    np.testing.assert_array_equal(gallop, config.weights())
+    np.testing.assert_allclose(bound[0, S.JOINT_VEL], 0.1)
+    # key by key: the bound's orientation override leaves the finer roll_pitch of state_weights in place
+    assert bound[0, S.BASE_QUAT].tolist().count(50.0) == 2 and bound[0, S.BASE_QUAT].tolist().count(0.5) == 2
+    assert bound[0, S.BASE_POS].tolist()[:2] == [8.0, 8.0]
+
+
+def test_each_window_takes_its_gaits_mask(arrays):
+    config = TrainConfig.from_dict({"gait_state_weights": {"bound": {"joint_velocity": 0.0}}})
+    weights = jnp.asarray(config.gait_weights())
+    gait = np.arange(64) % 2  # trot and bound windows
+    cond = np.asarray(_batch(arrays, 64)["cond"]).copy()
+    cond[:, COND_SLICES["gait"]] = np.eye(3)[gait]
+    batch = {"cond": jnp.asarray(cond)}
+    mask = np.asarray(window_mask(weights, batch["cond"]))
+    assert mask.shape == (64, 16, 37)
+    np.testing.assert_array_equal(mask[gait == 1][:, :, S.JOINT_VEL], 0.0)
+    np.testing.assert_array_equal(mask[gait == 0], config.weights()[None].repeat((gait == 0).sum(), 0))
+    np.testing.assert_array_equal(window_mask(jnp.asarray(config.weights()), batch["cond"]), config.weights())
+
+
+def test_a_per_window_mask_weights_each_windows_loss(arrays):
+    """loss_fn with a (B, H, D) mask: zero where every window's mask is zero, and linear in one window's mask."""
+    model = Trainer.create(TrainConfig.from_dict({"model": "small", "batch_size": 8}), arrays).model
+
+    class Identity:  # predicts z_t itself: the loss is then a fixed function of the mask
+        def __getattr__(self, name):
+            return getattr(model, name)
+
+        def predict_x1(self, params, z_t, cond, t, x0):
+            return z_t, None, None
+
+    batch = {k: v[:4] for k, v in _batch(arrays, 4).items()}
+    mask = np.ones((4, 16, 37), np.float32)
+    key = jax.random.PRNGKey(2)
+    full = float(loss_fn(Identity(), jnp.asarray(mask), None, batch, key))
+    mask[1:] = 0.0
+    first = float(loss_fn(Identity(), jnp.asarray(mask), None, batch, key))
+    assert float(loss_fn(Identity(), jnp.zeros((4, 16, 37)), None, batch, key)) == 0.0
+    assert 0.0 < first < full
+    mask[0] *= 3.0
+    assert float(loss_fn(Identity(), jnp.asarray(mask), None, batch, key)) == pytest.approx(3 * first, rel=1e-5)
+
+
 @pytest.mark.parametrize("change,match", [
     ({"initial_state_noise": {"base_height": 0.1}}, "unknown parts"),
     ({"initial_state_noise": {"joint_position": -0.1}}, "finite half-widths"),
@@ -108,6 +158,9 @@ def test_authors_per_dimension_and_per_step_weights():
     ({"gait_dropout": 1.0}, "gait_dropout"),
     ({"conditioning": "vision"}, "conditioning"),
     ({"conditioning": "proprioceptive", "command_error_input": True}, "command_error_input"),
+    ({"gait_state_weights": {"pace": {"orientation": 2.0}}}, "gait_state_weights: unknown gaits"),
+    ({"gait_state_weights": {"bound": {"pitch": 2.0}}}, "gait_state_weights.bound: unknown groups"),
+    ({"gait_state_weights": {"bound": {"orientation": -1.0}}}, "gait_state_weights.bound.orientation"),
 ])
 def test_bad_recipe_values_are_one_line_errors(change, match):
     with pytest.raises(UserInputError, match=match):
@@ -117,7 +170,7 @@ def test_bad_recipe_values_are_one_line_errors(change, match):
 def test_old_manifests_mean_what_they_meant():
     """A config recorded before these keys existed loads with every ingredient off."""
     old = {k: v for k, v in TrainConfig.load("command-small").to_dict().items()
-           if k not in ("initial_state_noise", "gait_dropout", "conditioning")}
+           if k not in ("initial_state_noise", "gait_dropout", "conditioning", "gait_state_weights")}
     config = TrainConfig.from_dict(old)
-    assert (config.initial_state_noise, config.gait_dropout, config.conditioning) == ({}, 0.0, "full")
+    assert (config.initial_state_noise, config.gait_dropout, config.conditioning, config.gait_state_weights) == ({}, 0.0, "full", {})
     assert config == TrainConfig.load("command-small")

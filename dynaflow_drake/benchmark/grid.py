@@ -116,9 +116,10 @@ def corridor_chain() -> dict:
 
 
 def controller(actions_per_plan: int | None = None, ensemble_plans: int | None = None,
-               command_feedback: bool = False) -> dict:
-    """The benchmark's controller settings (CONTROLLER), with another replanning window and plan ensemble if given,
-    and with `command_feedback` the scenarios' default CommandFeedback (its fields, as results.json records them)."""
+               command_feedback: bool = False, flow_steps: int | None = None) -> dict:
+    """The benchmark's controller settings (CONTROLLER), with another replanning window, plan ensemble and number of
+    flow steps if given, and with `command_feedback` the scenarios' default CommandFeedback (its fields, as
+    results.json records them)."""
     horizon = Go1Config.horizon  # the plans' length (every shipped checkpoint's)
     out = dict(CONTROLLER)
     for flag, value, unit in (("actions-per-plan", actions_per_plan, "control ticks per plan"),
@@ -128,6 +129,10 @@ def controller(actions_per_plan: int | None = None, ensemble_plans: int | None =
         if not 1 <= value <= horizon:
             raise UserInputError(f"--{flag}: expected 1..{horizon} {unit}, got {value}")
         out[flag.replace("-", "_")] = value
+    if flow_steps is not None:
+        if flow_steps < 1:
+            raise UserInputError(f"--flow-steps: expected >= 1 integration steps per plan, got {flow_steps}")
+        out["flow_steps"] = flow_steps
     if command_feedback:
         from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup
 

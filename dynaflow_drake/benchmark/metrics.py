@@ -26,6 +26,7 @@ from dynaflow_drake.robot.config import Go1Config
 from dynaflow_drake.robot.failure import failure_limits
 
 AXES = ("vx", "vy", "wz")
+TRACKED_VX = 0.3  # m/s: a trial that survived "tracked" its command if its mean v_x error is within this
 
 
 def counted_ticks(X: np.ndarray, cfg: Go1Config, criterion: str, settle_s: float) -> np.ndarray:
@@ -93,11 +94,13 @@ def trial_metrics(X: np.ndarray, commands: np.ndarray, cfg: Go1Config, criterion
 
 
 def pool(trials: list[dict]) -> dict:
-    """A cell's metrics over its trials, weighted by counted ticks (RMS pooled as RMS); drift: mean |drift|;
+    """A cell's metrics over its trials, weighted by counted ticks (RMS pooled as RMS); tracked: the trials that
+    survived within TRACKED_VX of the commanded v_x (standing up is not tracking a 2 m/s bound); drift: mean |drift|;
     mean_fall_time over the trials that fell; a chain's corridor counts and planned-vs-executed divergence."""
     ts = [t for t in trials if t["counted_ticks"]]
     n = sum(t["counted_ticks"] for t in ts)
     out = {"survived": sum(t["survived"] for t in trials), "trials": len(trials), "counted_ticks": n}
+    out["tracked"] = sum(bool(t["survived"] and t["counted_ticks"] and abs(t["vx_mean_error"]) <= TRACKED_VX) for t in trials)
     out["survival_rate"] = out["survived"] / len(trials)
     falls = [t["fall_time"] for t in trials if not t["survived"] and t["fall_time"] is not None]
     out["mean_fall_time"] = sum(falls) / len(falls) if falls else None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dynaflow_drake.benchmark.metrics import TRACKED_VX
 from dynaflow_drake.io import png_bytes
 
 
@@ -25,22 +26,33 @@ def table_markdown(results: dict) -> str:
              "their scenario's open-loop chain.", "",
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
              "and before a fall (mean / RMS; m/s, rad/s); measured: those ticks' total time over the seeds; fell at: "
-             "mean fall time of the seeds that fell. Drift: mean |cross-track error| (m) against the commanded "
+             f"mean fall time of the seeds that fell; tracked: survived with a mean v_x error within ±{TRACKED_VX:g} m/s. Drift: mean |cross-track error| (m) against the commanded "
              "path. Contact: contact-pattern score (1 = the commanded gait's pairs exactly).", "",
              "Checkpoints: " + "; ".join(f"{c['name']} = {c['path']} ({c['method']}, step {c['step']}, "
                                          f"sha256 {c['sha256'][:12]})" for c in p["checkpoints"]), "",
-             "| cell | checkpoint | survived | fell at (s) | measured (s) | v_x error | v_y error | ω_z error | drift (m) "
-             "| contact | corridor |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| cell | checkpoint | survived | tracked | fell at (s) | measured (s) | v_x error | v_y error | ω_z error "
+             "| drift (m) | contact | corridor |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results["cells"]:
         errs = [f"{_f(r[f'{a}_mean_error'], '+.3f')} / {_f(r[f'{a}_rms_error'], '.3f')}" for a in ("vx", "vy", "wz")]
         corridor = f"{r['corridor_passed']}/{r['trials']} passed" if "corridor_passed" in r else ""
         measured = r["counted_ticks"] * p["control_dt"]
-        lines.append(f"| {r['cell']} | {r['checkpoint']} | {r['survived']}/{r['trials']} | {_f(r['mean_fall_time'], '.2f')} "
+        lines.append(f"| {r['cell']} | {r['checkpoint']} | {r['survived']}/{r['trials']} | {r['tracked']}/{r['trials']} "
+                     f"| {_f(r['mean_fall_time'], '.2f')} "
                      f"| {measured:.2f} | " + " | ".join(errs) +
                      f" | {_f(r['drift_abs'], '.3f')} | {_f(r['contact_score'], '.2f')} | {corridor} |")
+    lines += [""] + [f"{name}: survived {sum(r['survived'] for r in rows)}/{sum(r['trials'] for r in rows)}, tracked "
+                     f"{sum(r['tracked'] for r in rows)}/{sum(r['trials'] for r in rows)}."
+                     for name, rows in _by_checkpoint(results["cells"]).items()]
     lines += _chain_table(results)
     lines += ["", f"Wall time {results['wall_s']:.0f} s on {p['machine']['cpu']} ({p['machine']['jax_backend']})."]
     return "\n".join(lines) + "\n"
+
+
+def _by_checkpoint(cells: list[dict]) -> dict:
+    out: dict = {}
+    for r in cells:
+        out.setdefault(r["checkpoint"], []).append(r)
+    return out
 
 
 def _chain_table(results: dict) -> list[str]:

@@ -36,6 +36,8 @@ def register(subparsers, bench) -> None:
     c.add_argument("--ensemble-plans", type=int, default=None, metavar="M",
                    help="average each tick's action over the last M plans (temporal ensembling; default 2, as the "
                         "shipped scenarios; 1: the newest plan alone)")
+    c.add_argument("--flow-steps", type=int, default=None, metavar="K",
+                   help="Euler steps of the flow per plan (default 1, as the shipped scenarios; the corridor too)")
     c.add_argument("--command-feedback", action="store_true",
                    help="condition each plan on the command plus an integral of its tracking error (the scenarios' "
                         "default controller.command_feedback)")
@@ -74,7 +76,7 @@ def _closed_loop(args) -> int:
     from dynaflow_drake.benchmark.run import load_checkpoints, load_experts, run_benchmark  # pydrake, JAX: only for this command
     from dynaflow_drake.composition.scenario import parse_entry_text  # pydrake: only for this command
 
-    control = controller(args.actions_per_plan, args.ensemble_plans, args.command_feedback)
+    control = controller(args.actions_per_plan, args.ensemble_plans, args.command_feedback, args.flow_steps)
     named, experts = parse_checkpoints(args.checkpoint), parse_checkpoints(args.expert)
     if not named and not experts:
         raise UserInputError("expected at least one --checkpoint NAME=PATH or --expert NAME=POLICY")

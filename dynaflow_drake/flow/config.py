@@ -12,7 +12,7 @@ import numpy as np
 
 from dynaflow_drake import yaml_input
 from dynaflow_drake.config_schema import NON_NEGATIVE, PLAIN, POSITIVE, SEED, Range, check_fields, hints, quote, violation
-from dynaflow_drake.data.conditioning import network_columns
+from dynaflow_drake.data.conditioning import GAITS, network_columns
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow.augment import PERTURBABLE
 from dynaflow_drake.flow.dit import DiTConfig
@@ -41,6 +41,9 @@ class TrainConfig:
     warmup_steps: Annotated[int, NON_NEGATIVE] = 0  # linear learning-rate warm-up from 0
     state_weights: typing.Dict[str, Annotated[float, WEIGHT]] = dataclasses.field(default_factory=lambda: {g: 1.0 for g in S.GROUPS})  # GROUPS, then SUBGROUPS
     time_weights: typing.Tuple[Annotated[float, WEIGHT], ...] = ()  # empty: uniform over the horizon
+    # {gait: {group: weight}}: state_weights overridden key by key for the windows of that gait (their first
+    # state's gait); {}: every window weighted by state_weights
+    gait_state_weights: typing.Dict[str, typing.Dict[str, Annotated[float, WEIGHT]]] = dataclasses.field(default_factory=dict)
     flow_time_power: Annotated[float, Range(0.0, 100.0, open="lo")] = 1.0  # t = u ** p, u ~ U(0, 1): p > 1 puts more training at t near 0 (1-step sampling)
     state_std_floor: Annotated[float, POSITIVE] = 0.01  # the state normalizer's minimum std (raw units)
     command_error_input: bool = False  # also feed the network (command − body velocity), normalized
@@ -65,6 +68,13 @@ class TrainConfig:
         unknown = sorted(set(self.state_weights) - set(known))
         if unknown:
             raise UserInputError(f"state_weights: unknown groups {quote(unknown)}; expected a subset of {known}")
+        unknown = sorted(set(self.gait_state_weights) - set(GAITS))
+        if unknown:
+            raise UserInputError(f"gait_state_weights: unknown gaits {quote(unknown)}; expected a subset of {list(GAITS)}")
+        for gait, overrides in self.gait_state_weights.items():
+            unknown = sorted(set(overrides) - set(known))
+            if unknown:
+                raise UserInputError(f"gait_state_weights.{gait}: unknown groups {quote(unknown)}; expected a subset of {known}")
         if self.time_weights and (len(self.time_weights) != self.horizon or not any(self.time_weights)):
             raise UserInputError(f"time_weights: expected {self.horizon} values (the horizon), not all 0, got "
                                  f"{quote(list(self.time_weights))}")
@@ -149,19 +159,25 @@ class TrainConfig:
         """Windows per batch drawn from the mix dataset."""
         return int(round(self.mix_fraction * self.batch_size))
 
-    def weights(self):
-        """The loss mask W (H, flow_dim): state-group weights x time weights (actions weighted 1 for sa)."""
+    def weights(self, gait: str | None = None):
+        """The loss mask W (H, flow_dim): state-group weights (with `gait`'s overrides from gait_state_weights) x
+        time weights (actions weighted 1 for sa)."""
+        state_weights = {**self.state_weights, **self.gait_state_weights.get(gait, {})}
         per_dim = np.ones(S.STATE_DIM)
         # coarse groups first, then subgroups from the widest, so the finer part's weight wins
         subgroups = sorted(S.SUBGROUPS, key=lambda g: -(S.SUBGROUPS[g].stop - S.SUBGROUPS[g].start))
         for names, slices in ((list(S.GROUPS), S.GROUPS), (subgroups, S.SUBGROUPS)):
             for group in names:
-                if group in self.state_weights:
-                    per_dim[slices[group]] = self.state_weights[group]
+                if group in state_weights:
+                    per_dim[slices[group]] = state_weights[group]
         method = Method(self.method)
         per_dim = np.concatenate([per_dim, np.ones(method.flow_dim - S.STATE_DIM)])
         time = np.asarray(self.time_weights, dtype=float) if self.time_weights else np.ones(self.horizon)
         return (time[:, None] * per_dim[None, :]).astype(np.float32)
+
+    def gait_weights(self):
+        """(len(GAITS), H, flow_dim): the loss mask of each gait's windows (all equal without gait_state_weights)."""
+        return np.stack([self.weights(gait) for gait in GAITS])
 
 
 # The paper's budget (25,000 steps x 1,024 = 25.6 M windows) at 4x the batch: a quarter of the steps, the

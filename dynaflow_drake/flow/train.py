@@ -21,6 +21,7 @@ import optax
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 from tqdm import tqdm
 
+from dynaflow_drake.data.conditioning import COND_SLICES
 from dynaflow_drake.data.dataset import dataset_hash, load_dataset
 from dynaflow_drake.data.split import split_by_trajectory
 from dynaflow_drake.errors import UserInputError
@@ -47,7 +48,8 @@ class NonFiniteError(RuntimeError):
 
 
 def loss_fn(model: FlowModel, weights, params, batch, key):
-    """The flow-matching x1-prediction loss of Algorithm 1 for one batch."""
+    """The flow-matching x1-prediction loss of Algorithm 1 for one batch; `weights` the loss mask, (H, D) or one per
+    window (B, H, D)."""
     method = model.method
     kt, kz = jax.random.split(key)
     B = batch["x0"].shape[0]
@@ -56,6 +58,14 @@ def loss_fn(model: FlowModel, weights, params, batch, key):
     z_t = interpolate(jax.random.normal(kz, z1.shape), z1, t)
     z1_hat, _, _ = model.predict_x1(params, z_t, batch["cond"], t, batch["x0"])
     return jnp.mean(weights * (z1_hat - z1) ** 2)
+
+
+def window_mask(weights, cond):
+    """The loss mask of each window: `weights` (H, D) as it is, or per gait (G, H, D) the row of each window's gait
+    one-hot in c (B, ...) -> (B, H, D)."""
+    if weights.ndim == 2:
+        return weights
+    return weights[jnp.argmax(cond[:, COND_SLICES["gait"]], axis=1)]
 
 
 def fit_normalizers(arrays: dict, config: TrainConfig) -> tuple[Standardizer, Standardizer]:
@@ -133,7 +143,8 @@ class Trainer:
 
     def _build_update(self):
         model, config, mesh = self.model, self.config, self.mesh
-        weights = jnp.asarray(config.weights())
+        # the loss mask, or with gait_state_weights one per gait, picked per window before gait dropout hides the gait
+        weights = jnp.asarray(config.gait_weights() if config.gait_state_weights else config.weights())
         optimizer = _optimizer(config)
         data = NamedSharding(mesh, P("data"))
         scale = perturbation_scale(config.initial_state_noise)
@@ -141,9 +152,10 @@ class Trainer:
         def update(state, arrays, key):
             kb, kl = jax.random.split(key)
             batch = batches.sample_windows(arrays, kb, config.batch_size, config.horizon, config.mix_windows)
+            mask = window_mask(weights, batch["cond"])
             batch = augment(batch, jax.random.fold_in(kb, 1), scale, config.gait_dropout)
             batch = jax.lax.with_sharding_constraint(batch, data)
-            loss, grads = jax.value_and_grad(lambda p: loss_fn(model, weights, p, batch, kl))(state["params"])
+            loss, grads = jax.value_and_grad(lambda p: loss_fn(model, mask, p, batch, kl))(state["params"])
             grad_norm = optax.global_norm(grads)
             updates, opt_state = optimizer.update(grads, state["opt_state"], state["params"])
             params = optax.apply_updates(state["params"], updates)
