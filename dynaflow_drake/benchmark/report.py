@@ -26,8 +26,9 @@ def table_markdown(results: dict) -> str:
              "their scenario's open-loop chain.", "",
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
              "and before a fall (mean / RMS; m/s, rad/s); measured: those ticks' total time over the seeds; fell at: "
-             f"mean fall time of the seeds that fell; tracked: survived with a mean v_x error within ±{TRACKED_VX:g} m/s. Drift: mean |cross-track error| (m) against the commanded "
-             "path. Contact: contact-pattern score (1 = the commanded gait's pairs exactly).", "",
+             f"mean fall time of the seeds that fell; tracked: survived with a mean v_x error within ±{TRACKED_VX:g} m/s. "
+             "Drift: mean |cross-track error| (m) against the commanded path. Contact: contact-pattern score (1 = the "
+             "commanded gait's pairs exactly).", "",
              "Checkpoints: " + "; ".join(f"{c['name']} = {c['path']} ({c['method']}, step {c['step']}, "
                                          f"sha256 {c['sha256'][:12]})" for c in p["checkpoints"]), "",
              "| cell | checkpoint | survived | tracked | fell at (s) | measured (s) | v_x error | v_y error | ω_z error "
