@@ -65,16 +65,14 @@ class TrainConfig:
         self.model.check("model")
         Method(self.method)
         known = [*S.GROUPS, *S.SUBGROUPS]
-        unknown = sorted(set(self.state_weights) - set(known))
-        if unknown:
-            raise UserInputError(f"state_weights: unknown groups {quote(unknown)}; expected a subset of {known}")
         unknown = sorted(set(self.gait_state_weights) - set(GAITS))
         if unknown:
             raise UserInputError(f"gait_state_weights: unknown gaits {quote(unknown)}; expected a subset of {list(GAITS)}")
-        for gait, overrides in self.gait_state_weights.items():
-            unknown = sorted(set(overrides) - set(known))
+        for key, weights in (("state_weights", self.state_weights),
+                             *((f"gait_state_weights.{g}", w) for g, w in self.gait_state_weights.items())):
+            unknown = sorted(set(weights) - set(known))
             if unknown:
-                raise UserInputError(f"gait_state_weights.{gait}: unknown groups {quote(unknown)}; expected a subset of {known}")
+                raise UserInputError(f"{key}: unknown groups {quote(unknown)}; expected a subset of {known}")
         if self.time_weights and (len(self.time_weights) != self.horizon or not any(self.time_weights)):
             raise UserInputError(f"time_weights: expected {self.horizon} values (the horizon), not all 0, got "
                                  f"{quote(list(self.time_weights))}")
