@@ -38,7 +38,8 @@ def foresight(run: Path, candidates: int, every: int, from_time: float) -> list[
         raise UserInputError(f"{run}/scenario.yaml: controller: expected !DynaFlow, got {type(scenario.controller).__name__}")
     log = np.load(run / "log.npz")
     limits = failure_limits(sc.robot_config(scenario), scenario.failure)
-    planner = load_planner(scenario.controller.planner.checkpoint, scenario.controller.planner.flow_steps, batch=candidates)
+    config = scenario.controller.planner
+    planner = load_planner(config.checkpoint, config.flow_steps, batch=candidates, oscillation_gain=config.gains())
     rows = []
     for k in range(0, len(log["time"]), every):
         if log["time"][k] < from_time:

@@ -4,7 +4,7 @@ duration: 6.0
 random_seed: 0
 robot: !MujocoGo1 {}
 controller: !DynaFlow
-  planner: {checkpoint: models/checkpoints/dynaflow_go1, flow_steps: 1}
+  planner: {checkpoint: models/checkpoints/dynaflow_go1, flow_steps: 1, oscillation_gain: {bound: {front: 1.2}}}
   actions_per_plan: 2
   replan_period: 0.04
   ensemble_plans: 2

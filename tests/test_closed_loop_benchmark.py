@@ -9,6 +9,7 @@ import pytest
 from dynaflow_drake.composition import scenario as sc
 from dynaflow_drake.benchmark import grid as G
 from dynaflow_drake.benchmark import metrics as M
+from dynaflow_drake.benchmark import report
 from dynaflow_drake.cli import main
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.robot.config import GO1, REPO_ROOT
@@ -136,6 +137,24 @@ def test_bad_replanning_window_exits_2_with_one_line(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_seeds_and_first_seed_pick_the_trials():
+    grid, ck = G.with_seeds(G.GRIDS["quick"], 2, 10), str(SMALL)
+    assert grid.seed_list() == [10, 11] and G.with_seeds(grid, None, None) == grid
+    assert [[s.random_seed for s in G.trial_scenarios(c, grid, ck, "dynaflow")] for c in G.cells(grid)[3:]] == [[10, 11]] * 4
+    assert G.with_seeds(G.GRIDS["full"], 20, None).seed_list() == list(range(20))
+    assert report._seeds([10, 11]) == "2 seeds (10-11)" and report._seeds(list(range(10))) == "10 seeds"
+
+
+@pytest.mark.parametrize("flag,value,expected", [("--seeds", "0", "--seeds: expected >= 1 trials per cell, got 0"),
+                                                 ("--first-seed", "-1", "--first-seed: expected a seed >= 0, got -1")])
+def test_bad_seeds_exit_2_with_one_line(flag, value, expected, tmp_path, capsys):
+    args = ["benchmark", "closed-loop", "--checkpoint", f"D={SMALL}", "--grid", "quick", "--out", str(tmp_path / "o")]
+    assert main(args + [flag, value]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.parametrize("arg,expected", [
     ("DynaFlow", "expected NAME=PATH"),
     ("DynaFlow=models/checkpoints/no_such_model", "--checkpoint DynaFlow: checkpoint folder not found"),
@@ -191,7 +210,7 @@ def test_corridor_trials_report_the_planned_and_the_executed_check_and_their_div
 
     grid = G.GRIDS["quick"]
     trial = G.trial_scenarios(G.cells(grid)[-1], grid, str(SMALL), "dynaflow")[0]
-    _, extra = _run_drake(trial, {(str(SMALL), 1): ClaimsLeftPlanner()})
+    _, extra = _run_drake(trial, {trial.controller.planner.key(): ClaimsLeftPlanner()})
     assert extra["survived"] and not extra["corridor_reached"] and extra["corridor_inside"] and not extra["corridor_passed"]
     assert not extra["planned_corridor_passed"] and extra["corridor_max_lateral"] < 0.05
     assert extra["divergence_max_xy"] == pytest.approx(0.6, abs=0.05) and extra["divergence_final_xy"] == pytest.approx(0.6, abs=0.05)

@@ -38,6 +38,10 @@ def test_shipped_scenarios_and_their_controller():
     assert isinstance(o.controller, sc.OpenLoopChain) and o.controller.num_actions == 450 and o.duration == 9.0
     assert (o.corridor.length, o.corridor.width) == (4.0, 1.0)
     assert o.controller.actions_per_segment == 12 and isinstance(o.controller.path_keeping.path, sc.StraightLine)
+    assert o.controller.planner.oscillation_gain == {} and s.controller.planner.gains() == {}
+    for name in ("bound_closed_loop", "gait_transition"):  # the bound's front legs (flow.oscillation)
+        planner = sc.load_scenario(REPO_ROOT / "scenarios" / f"{name}.yaml").controller.planner
+        assert planner.gains() == {"bound": {"front": 1.2, "rear": 1.0}} and planner.key() != sc.PlannerConfig().key()
     assert sc.OpenLoopChain().path_keeping is None and sc.OpenLoopChain().actions_per_segment is None  # the paper's chain
 
 
@@ -99,6 +103,10 @@ BAD = {
                            "controller.path_keeping.heading_gain: expected a number >= 0, got -1.0"),
     "waypoint at the start": ("controller: !OpenLoopChain {path_keeping: {path: !Waypoints {points: [[0, 0]]}}}\n",
                               "controller.path_keeping.path.points: expected points apart"),
+    "oscillation gain of an unknown gait": ("controller: !DynaFlow {planner: {oscillation_gain: {walk: {front: 1.2}}}}\n",
+                                            "controller.planner.oscillation_gain: unknown gait 'walk'"),
+    "oscillation gain out of range": ("controller: !DynaFlow {planner: {oscillation_gain: {bound: {front: 0}}}}\n",
+                                      "controller.planner.oscillation_gain.bound.front: expected a number in (0, 5], got 0"),
     "waypoint not a pair": ("controller: !OpenLoopChain {path_keeping: {path: !Waypoints {points: [[1]]}}}\n",
                             "controller.path_keeping.path.points: expected a list of [forward, left] pairs"),
 }

@@ -11,17 +11,21 @@ from __future__ import annotations
 import dataclasses
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.flow.oscillation import gain_table
 from dynaflow_drake.robot.config import REPO_ROOT, Go1Config
 
-# 25 Hz replanning with a 2-plan temporal ensemble, as the shipped scenarios (the best of the shipped model's grid)
-CONTROLLER = {"actions_per_plan": 2, "latency_ticks": 0, "flow_steps": 1, "ensemble_plans": 2}
+# 25 Hz replanning with a 2-plan temporal ensemble and the bound's front legs' oscillation gain, as the shipped
+# scenarios (the best of the shipped model's grid)
+CONTROLLER = {"actions_per_plan": 2, "latency_ticks": 0, "flow_steps": 1, "ensemble_plans": 2,
+              "oscillation_gain": {"bound": {"front": 1.2}}}
 RAMP_S = 1.0  # the command ramps from standing over this long
 SCENARIOS = REPO_ROOT / "scenarios"
 
 
 @dataclasses.dataclass(frozen=True)
 class Grid:
-    """Cells and seeds of one grid (seeds 0 .. seeds-1 are the trials' random_seed: planner noise keys)."""
+    """Cells and seeds of one grid (seeds first_seed .. first_seed + seeds - 1 are the trials' random_seed: planner
+    noise keys)."""
 
     name: str
     seeds: int
@@ -33,6 +37,11 @@ class Grid:
     push_gaits: tuple[str, ...]
     corridor_gaits: tuple[str, ...]
     settle_s: float = 2.0  # metrics count the ticks from here on
+    first_seed: int = 0
+
+    def seed_list(self) -> list[int]:
+        """The trials' random seeds, one per trial of each cell."""
+        return list(range(self.first_seed, self.first_seed + self.seeds))
 
 
 GRIDS = {
@@ -52,6 +61,16 @@ class Cell:
     kind: str
     gait: str
     velocity: tuple[float, float, float]
+
+
+def with_seeds(grid: Grid, seeds: int | None, first_seed: int | None) -> Grid:
+    """The grid with another number of seeds and/or first seed (None: the grid's own); a one-line error if not >= 1 / >= 0."""
+    if seeds is not None and seeds < 1:
+        raise UserInputError(f"--seeds: expected >= 1 trials per cell, got {seeds}")
+    if first_seed is not None and first_seed < 0:
+        raise UserInputError(f"--first-seed: expected a seed >= 0, got {first_seed}")
+    return dataclasses.replace(grid, seeds=grid.seeds if seeds is None else seeds,
+                               first_seed=grid.first_seed if first_seed is None else first_seed)
 
 
 def cells(grid: Grid) -> list[Cell]:
@@ -116,10 +135,10 @@ def corridor_chain() -> dict:
 
 
 def controller(actions_per_plan: int | None = None, ensemble_plans: int | None = None,
-               command_feedback: bool = False, flow_steps: int | None = None) -> dict:
-    """The benchmark's controller settings (CONTROLLER), with another replanning window, plan ensemble and number of
-    flow steps if given, and with `command_feedback` the scenarios' default CommandFeedback (its fields, as
-    results.json records them)."""
+               command_feedback: bool = False, flow_steps: int | None = None, oscillation_gain: dict | None = None) -> dict:
+    """The benchmark's controller settings (CONTROLLER), with another replanning window, plan ensemble, number of
+    flow steps and oscillation gain ({}: none) if given, and with `command_feedback` the scenarios' default
+    CommandFeedback (its fields, as results.json records them)."""
     horizon = Go1Config.horizon  # the plans' length (every shipped checkpoint's)
     out = dict(CONTROLLER)
     for flag, value, unit in (("actions-per-plan", actions_per_plan, "control ticks per plan"),
@@ -133,6 +152,9 @@ def controller(actions_per_plan: int | None = None, ensemble_plans: int | None =
         if flow_steps < 1:
             raise UserInputError(f"--flow-steps: expected >= 1 integration steps per plan, got {flow_steps}")
         out["flow_steps"] = flow_steps
+    if oscillation_gain is not None:
+        gain_table(oscillation_gain, "--oscillation-gain")
+        out["oscillation_gain"] = oscillation_gain
     if command_feedback:
         from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup
 
@@ -157,16 +179,18 @@ def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, contro
         if cell.kind == "corridor":
             return []
         base.controller = sc.Expert(policy=checkpoint)
-        return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
+        return _validated([dataclasses.replace(base, random_seed=seed) for seed in grid.seed_list()])
     if cell.kind == "corridor":  # open loop: the chain's own planner settings, the benchmark's checkpoint
         base.controller.planner = dataclasses.replace(base.controller.planner, checkpoint=checkpoint,
                                                       flow_steps=control["flow_steps"])
-        return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
-    base.controller = sc.DynaFlow(planner=sc.PlannerConfig(checkpoint, control["flow_steps"]),
+        return _validated([dataclasses.replace(base, random_seed=seed) for seed in grid.seed_list()])
+    gains = {gait: sc.LegGains(**legs) for gait, legs in control.get("oscillation_gain", {}).items()}
+    planner = sc.PlannerConfig(checkpoint, control["flow_steps"], oscillation_gain=gains)
+    base.controller = sc.DynaFlow(planner=planner,
                                   actions_per_plan=control["actions_per_plan"], latency_ticks=control["latency_ticks"],
                                   ensemble_plans=control.get("ensemble_plans", 1),
                                   command_feedback=_feedback(control.get("command_feedback")))
-    return _validated([dataclasses.replace(base, random_seed=seed) for seed in range(grid.seeds)])
+    return _validated([dataclasses.replace(base, random_seed=seed) for seed in grid.seed_list()])
 
 
 def _feedback(fields: dict | None):

@@ -16,12 +16,14 @@ def table_markdown(results: dict) -> str:
     """One row per (cell, checkpoint): survival, speed errors (mean / RMS), |drift|, contact score."""
     p = results["protocol"]
     c = p["controller"]
-    lines = [f"# Closed-loop benchmark: grid {p['grid']}, {len(p['seeds'])} seeds, backend {p['backend']}", "",
+    lines = [f"# Closed-loop benchmark: grid {p['grid']}, {_seeds(p['seeds'])}, backend {p['backend']}", "",
              f"Controller: {c['actions_per_plan']} control ticks per plan ({1 / (c['actions_per_plan'] * p['control_dt']):.3g} Hz "
              f"replanning), {c['flow_steps']} flow step(s), latency {c['latency_ticks']} ticks"
              + (f", each action the mean of the last {c['ensemble_plans']} plans'" if c.get("ensemble_plans", 1) > 1 else "")
              + (", command feedback (gain {gain}, band {band}, limit {limit}, gaits {gaits})".format(**c["command_feedback"])
                 if c.get("command_feedback") else "")
+             + "".join(f", the {gait}'s oscillation gain " + " ".join(f"{legs} {g:g}" for legs, g in gains.items())
+                       for gait, gains in c.get("oscillation_gain", {}).items())
              + "; the corridor cells run "
              "their scenario's open-loop chain.", "",
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
@@ -109,6 +111,12 @@ def speed_figure_png(results: dict) -> bytes:
         ax.set_xlabel("commanded v_x (m/s)")
         ax.set_ylabel("achieved v_x (m/s), after the settle")
         ax.legend(fontsize=8, loc="upper left")
-    fig.suptitle(f"Closed loop, grid {results['protocol']['grid']}, {len(results['protocol']['seeds'])} seeds", fontsize=9)
+    fig.suptitle(f"Closed loop, grid {results['protocol']['grid']}, {_seeds(results['protocol']['seeds'])}", fontsize=9)
     fig.tight_layout()
     return png_bytes(fig)
+
+
+def _seeds(seeds: list[int]) -> str:
+    """'10 seeds' for seeds 0 .. 9, '10 seeds (10-19)' for any other consecutive run."""
+    return f"{len(seeds)} seeds" + (f" ({seeds[0]}-{seeds[-1]})" if seeds and seeds[0] else "")
+

@@ -100,7 +100,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     results = {
         "protocol": {
             "grid": grid.name, "grid_definition": dataclasses.asdict(grid), "cells": [dataclasses.asdict(c) for c in cells],
-            "seeds": list(range(grid.seeds)), "backend": backend, "controller": dict(control),
+            "seeds": grid.seed_list(), "backend": backend, "controller": dict(control),
             "disturbances": [{"tag": type(d).__name__, **dataclasses.asdict(d)} for d in disturbances],
             "control_dt": cfg.control_dt, "ramp_s": G.RAMP_S,
             "settle_s": grid.settle_s, "start": "the robot model's keyframe (standing)", "robot_model_hash": model_hash(cfg),
@@ -133,7 +133,7 @@ def _run_batched(trials: list[sc.Scenario], progress: bool) -> list[tuple[np.nda
 def _run_drake(trial: sc.Scenario, planners: dict) -> tuple[np.ndarray, dict]:
     """One trial as a Drake diagram; `planners` keeps each checkpoint's planner once loaded."""
     config = trial.controller.planner
-    key = (config.checkpoint, config.flow_steps)
+    key = config.key()
     if key not in planners:
         planners[key] = load_scenario_planner(config)[0]
     built = build_diagram(trial, planner=planners[key], progress=False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from dynaflow_drake.benchmark.grid import GRIDS, controller, describe
+from dynaflow_drake.benchmark.grid import GRIDS, controller, describe, with_seeds
 from dynaflow_drake.commands.eval import parse_checkpoints
 from dynaflow_drake.data.generation_spec import resolve_expert
 from dynaflow_drake.errors import UserInputError
@@ -30,6 +30,12 @@ def register(subparsers, bench) -> None:
                    help="batched: a cell's seeds as one JAX/MJX batch (default); drake: a Drake diagram per trial")
     c.add_argument("--grid", choices=tuple(GRIDS), default="full", help="which grid (default full; quick runs in a few "
                    "minutes on a 2-core CPU with the 10.3 M model)")
+    c.add_argument("--seeds", type=int, default=None, metavar="N",
+                   help="trials per cell (default: the grid's, 10 full, 3 quick); each trial's random seed keys its "
+                        "planner's noise")
+    c.add_argument("--first-seed", type=int, default=None, metavar="S",
+                   help="the first trial's seed (default 0): --first-seed 10 runs seeds 10 .. 10+N-1, fresh trials for "
+                        "judging a choice made on seeds 0 .. 9")
     c.add_argument("--actions-per-plan", type=int, default=None, metavar="N",
                    help="control ticks executed per plan in the tracking, switch and push cells (default 2: 25 Hz "
                         "replanning, as the shipped scenarios; the corridor keeps its open loop)")
@@ -38,6 +44,10 @@ def register(subparsers, bench) -> None:
                         "shipped scenarios; 1: the newest plan alone)")
     c.add_argument("--flow-steps", type=int, default=None, metavar="K",
                    help="Euler steps of the flow per plan (default 1, as the shipped scenarios; the corridor too)")
+    c.add_argument("--oscillation-gain", action="append", default=None, metavar="GAIT.LEGS=K",
+                   help="scale each plan's actions about their mean for that gait's front or rear legs (repeat; "
+                        "'none': plans as sampled; default bound.front=1.2, as the shipped scenarios; the corridor "
+                        "keeps its chain's planner)")
     c.add_argument("--command-feedback", action="store_true",
                    help="condition each plan on the command plus an integral of its tracking error (the scenarios' "
                         "default controller.command_feedback)")
@@ -76,7 +86,9 @@ def _closed_loop(args) -> int:
     from dynaflow_drake.benchmark.run import load_checkpoints, load_experts, run_benchmark  # pydrake, JAX: only for this command
     from dynaflow_drake.composition.scenario import parse_entry_text  # pydrake: only for this command
 
-    control = controller(args.actions_per_plan, args.ensemble_plans, args.command_feedback, args.flow_steps)
+    control = controller(args.actions_per_plan, args.ensemble_plans, args.command_feedback, args.flow_steps,
+                         parse_gain(args.oscillation_gain))
+    grid = with_seeds(GRIDS[args.grid], args.seeds, args.first_seed)
     named, experts = parse_checkpoints(args.checkpoint), parse_checkpoints(args.expert)
     if not named and not experts:
         raise UserInputError("expected at least one --checkpoint NAME=PATH or --expert NAME=POLICY")
@@ -84,10 +96,30 @@ def _closed_loop(args) -> int:
         raise UserInputError(f"--expert: name {sorted(set(named) & set(experts))[0]!r} is also a --checkpoint's; pick distinct names")
     checkpoints = load_checkpoints(named) + load_experts(experts)
     disturbances = tuple(parse_entry_text(text, f"--disturbance {text}") for text in args.disturbance)
-    results = run_benchmark(checkpoints, GRIDS[args.grid], args.backend, args.out, args.progress, control, disturbances)
+    results = run_benchmark(checkpoints, grid, args.backend, args.out, args.progress, control, disturbances)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"{len(results['trials'])} trials in {results['wall_s']:.1f} s; wrote {args.out}/results.json, table.md, speed.png")
     return 0
+
+
+def parse_gain(values: list[str] | None) -> dict | None:
+    """--oscillation-gain values ['bound.front=1.2', ...] -> {gait: {legs: gain}}; ['none'] -> {}; None -> None."""
+    if values is None:
+        return None
+    if values == ["none"]:
+        return {}
+    spec: dict = {}
+    for text in values:
+        name, _, value = text.partition("=")
+        gait, _, legs = name.partition(".")
+        try:
+            gain = float(value)
+        except ValueError:
+            gain = None
+        if not gait or not legs or gain is None:
+            raise UserInputError(f"--oscillation-gain: expected GAIT.LEGS=K (e.g. bound.front=1.2) or 'none', got {text!r}")
+        spec.setdefault(gait, {})[legs] = gain
+    return spec
 
 
 def _recovery_data(args) -> int:

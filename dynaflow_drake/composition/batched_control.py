@@ -54,20 +54,22 @@ def _hold_act(batch: int):
 
 
 @functools.lru_cache(maxsize=8)
-def _planner(checkpoint: str, flow_steps: int, cfg: Go1Config):
-    planner = load_planner(checkpoint, flow_steps=flow_steps, warm_up=False)
+def _planner(checkpoint: str, flow_steps: int, cfg: Go1Config, gains: tuple = ()):
+    planner = load_planner(checkpoint, flow_steps=flow_steps, warm_up=False,
+                           oscillation_gain={gait: {"front": f, "rear": r} for gait, (f, r) in gains})
     check_planner_robot(planner.cfg, planner.horizon, cfg, checkpoint)
     return planner
 
 
 def _dynaflow(ctrl: sc.DynaFlow, cfg: Go1Config, seeds: list[int], ticks: int) -> Controller:
     checkpoint = str(resolve_checkpoint(ctrl.planner.checkpoint, "controller.planner.checkpoint"))
-    planner = _planner(checkpoint, ctrl.planner.flow_steps, cfg)
+    gains = ctrl.planner.key()[-1]
+    planner = _planner(checkpoint, ctrl.planner.flow_steps, cfg, gains)
     apc, latency, fixed = ctrl.actions_per_plan, ctrl.latency_ticks, ctrl.planner.fixed_noise_seed
     rh.check_timing(planner.horizon, apc, latency, ctrl.ensemble_plans)
     plans = max(1, -(-ticks // apc))
     keys = np.array([[fixed if fixed is not None else rh.plan_key(s, j) for s in seeds] for j in range(plans)], np.uint32)
-    key = ("dynaflow", checkpoint, ctrl.planner.flow_steps, apc, latency, len(seeds), ctrl.feedback_gains())
+    key = ("dynaflow", checkpoint, ctrl.planner.flow_steps, apc, latency, len(seeds), ctrl.feedback_gains(), gains)
     state = (rh.initial(len(seeds), planner.horizon, ctrl.ensemble_plans, dtype=np.float32), cf.initial(len(seeds)))
     return Controller(key + (ctrl.ensemble_plans,), state, keys[np.arange(ticks) // apc], planner.params,
                       _dynaflow_act(cfg, *key[1:]))
@@ -75,11 +77,11 @@ def _dynaflow(ctrl: sc.DynaFlow, cfg: Go1Config, seeds: list[int], ticks: int) -
 
 @functools.lru_cache(maxsize=16)
 def _dynaflow_act(cfg: Go1Config, checkpoint: str, flow_steps: int, apc: int, latency: int, batch: int,
-                  feedback: cf.Gains | None):
+                  feedback: cf.Gains | None, gains: tuple):
     """act(): the command feedback's correction updated from what the trials see; on ticks k % apc == 0 a plan from
     it (conditioning in float64, the planner's sampling in float32, trial b's noise from its key), submitted to the
-    receding-horizon core; then the core's action."""
-    planner = _planner(checkpoint, flow_steps, cfg)
+    receding-horizon core; then the core's action (`gains`: the planner's oscillation gain, PlannerConfig.key)."""
+    planner = _planner(checkpoint, flow_steps, cfg, gains)
 
     def act(state, k, seen, command, key_row, params):
         plans, integral = state

@@ -24,6 +24,7 @@ from dynaflow_drake.config_schema import (DRAKE, NON_NEGATIVE, POSITIVE, SEED, C
                                           hints, quote, strip_optional, union_options, violation)
 from dynaflow_drake.control import command_feedback as cf
 from dynaflow_drake.data.conditioning import GAITS, gait_id
+from dynaflow_drake.flow.oscillation import MAX_GAIN, gain_table
 from dynaflow_drake.disturbances import registry
 from dynaflow_drake.disturbances.base import ANGLE, PUSH_N, SECONDS, TICKS, Uniform, bounds  # noqa: F401 (sc.PUSH_N, ...)
 from dynaflow_drake.disturbances.push import Push
@@ -104,12 +105,31 @@ class DrakeGo1:
 
 
 @dc.dataclass
+class LegGains:
+    """One gait's oscillation gains (flow.oscillation): front legs (FR, FL) and rear legs (RR, RL); 1: unchanged."""
+
+    front: Annotated[float, Range(0.0, MAX_GAIN, open="lo")] = 1.0
+    rear: Annotated[float, Range(0.0, MAX_GAIN, open="lo")] = 1.0
+
+
+@dc.dataclass
 class PlannerConfig:
     """Where the trained DynaFlow planner comes from (see flow.planner.load_planner)."""
 
     checkpoint: str = "models/checkpoints/dynaflow_go1"
     flow_steps: Annotated[int, Range(1, 64)] = 1
     fixed_noise_seed: typing.Optional[Annotated[int, SEED]] = None
+    # {gait: {front: g, rear: g}}: each plan's actions scaled about their mean (flow.oscillation); {}: as sampled
+    oscillation_gain: typing.Dict[str, LegGains] = dc.field(default_factory=dict)
+
+    def gains(self) -> dict:
+        """oscillation_gain as flow.oscillation takes it: {gait: {"front": g, "rear": g}}."""
+        return {gait: dc.asdict(legs) for gait, legs in self.oscillation_gain.items()}
+
+    def key(self) -> tuple:
+        """What a loaded planner depends on, hashable (a cache key)."""
+        gains = tuple(sorted((gait, (legs.front, legs.rear)) for gait, legs in self.oscillation_gain.items()))
+        return self.checkpoint, self.flow_steps, self.fixed_noise_seed, gains
 
 
 @dc.dataclass
@@ -407,7 +427,7 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
     else:
         need(not scenario.disturbances, "disturbances", "an empty list with a hardware robot (pushes need !MujocoGo1)",
              f"{len(scenario.disturbances)} entries")
-    _validate_controller(scenario.controller, need, cfg)
+    _validate_controller(scenario.controller, need, cfg, source)
     need(len(scenario.commands) > 0, "commands", "at least one segment", [])
 
     last = -math.inf
@@ -420,12 +440,13 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
     validate_disturbances(scenario, need)
 
 
-def _validate_controller(c, need, cfg: Go1Config) -> None:
+def _validate_controller(c, need, cfg: Go1Config, source: str) -> None:
     if isinstance(c, HoldPose):
         return
     if isinstance(c, Expert):
         need(bool(c.policy), "controller.policy", "an expert policy file or folder", c.policy)
         return
+    gain_table(c.planner.gains(), f"{source}: controller.planner.oscillation_gain")
     if isinstance(c, DynaFlow):
         if c.replan_period is not None:
             need(math.isclose(c.replan_period / cfg.control_dt, c.actions_per_plan), "controller.replan_period",

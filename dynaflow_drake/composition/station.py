@@ -187,7 +187,8 @@ def load_scenario_planner(config: sc.PlannerConfig):
     path = resolve_checkpoint(config.checkpoint, "controller.planner.checkpoint")
     from dynaflow_drake.flow.planner import load_planner  # JAX/flax: only where a planner runs
 
-    return load_planner(path, flow_steps=config.flow_steps, fixed_noise_seed=config.fixed_noise_seed), path
+    return load_planner(path, flow_steps=config.flow_steps, fixed_noise_seed=config.fixed_noise_seed,
+                        oscillation_gain=config.gains()), path
 
 
 def build_diagram(scenario: sc.Scenario, planner=None, meshcat: Meshcat | None = None,

@@ -20,6 +20,7 @@ from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.config_schema import quote
 from dynaflow_drake.flow.checkpoint import FLOW_KIND, Checkpoint, check_params_match, load_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
+from dynaflow_drake.flow import oscillation
 from dynaflow_drake.flow.model import FlowModel
 from dynaflow_drake.flow.normalizer import Standardizer
 from dynaflow_drake.flow.sampler import initial_noise, sample
@@ -84,7 +85,7 @@ class FlowPlanner:
     `sample_actions`, the same sampling as a pure JAX function (the batched executor traces it into its loop)."""
 
     def __init__(self, ckpt: Checkpoint, flow_steps: int = 1, fixed_noise_seed: int | None = None, batch: int = 1,
-                 c_rollout: bool | None = None, warm_up: bool = True):
+                 c_rollout: bool | None = None, warm_up: bool = True, oscillation_gain: dict | None = None):
         if flow_steps < 1:
             raise UserInputError(f"flow_steps: expected >= 1, got {flow_steps}")
         self.model = model_from_checkpoint(ckpt)
@@ -94,13 +95,15 @@ class FlowPlanner:
         self.method = self.model.method.name
         self.batch = batch
         self.checkpoint_path = ckpt.path
+        self.oscillation_gain = dict(oscillation_gain or {})  # {gait: {leg pair: gain}}: flow.oscillation
+        gains = self._gains = oscillation.gain_table(self.oscillation_gain, "oscillation_gain")
         self._params = jax.device_put(ckpt.ema_params)
         self._fixed = None if fixed_noise_seed is None else initial_noise(self.model, jax.random.PRNGKey(fixed_noise_seed), batch)
         self._key = jax.random.PRNGKey(0)
         model = self.model
         self._c_rollout = MujocoRollout(self.cfg) if use_mujoco_c(c_rollout) and self.method == "dynaflow" else None
         final = self._c_rollout is None
-        self._sample = jax.jit(lambda params, x0, c, z0: sample(model, params, x0, c, z0, flow_steps, final_rollout=final))
+        self._sample = jax.jit(lambda params, x0, c, z0: sample(model, params, x0, c, z0, flow_steps, final, gains))
         self._row_noise = jax.jit(lambda keys: row_noise(model, keys))
         if warm_up:
             home = keyframe_state(self.cfg)
@@ -115,7 +118,7 @@ class FlowPlanner:
         """Pure JAX: actions (B, H, 12) of plans from x0 (B, 37) float32 with the base xy at the origin and c (B, 39),
         row b's noise from the integer key keys[b] (row_noise), and whether each plan is finite (B,). The last Euler
         step's rollout is skipped (the executor's plant rolls the actions out)."""
-        states, actions = sample(self.model, params, x0, c, row_noise(self.model, keys), self.flow_steps, final_rollout=False)
+        states, actions = sample(self.model, params, x0, c, row_noise(self.model, keys), self.flow_steps, False, self._gains)
         finite = jnp.isfinite(actions).all(axis=(1, 2))
         return actions, finite if states is None else finite & jnp.isfinite(states).all(axis=(1, 2))
 
@@ -157,7 +160,8 @@ class FlowPlanner:
 
 
 def load_planner(checkpoint_path, flow_steps: int = 1, fixed_noise_seed: int | None = None, batch: int = 1,
-                 c_rollout: bool | None = None, warm_up: bool = True) -> FlowPlanner:
+                 c_rollout: bool | None = None, warm_up: bool = True, oscillation_gain: dict | None = None) -> FlowPlanner:
     """A planner from a checkpoint directory, compiled (warm_up) now (c_rollout: final rollout in MuJoCo C; None:
-    use_mujoco_c's rule)."""
-    return FlowPlanner(load_checkpoint(Path(checkpoint_path)), flow_steps, fixed_noise_seed, batch, c_rollout, warm_up)
+    use_mujoco_c's rule; oscillation_gain: flow.oscillation, DynaFlow only)."""
+    return FlowPlanner(load_checkpoint(Path(checkpoint_path)), flow_steps, fixed_noise_seed, batch, c_rollout, warm_up,
+                       oscillation_gain)

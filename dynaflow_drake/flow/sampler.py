@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from dynaflow_drake.flow import oscillation
 from dynaflow_drake.flow.model import FlowModel
 from dynaflow_drake.flow.paths import target_to_velocity
 from dynaflow_drake.robot import state as S
@@ -20,14 +21,15 @@ def initial_noise(model: FlowModel, key, batch: int):
     return jax.random.normal(key, (batch, model.horizon, widest))[..., : model.method.flow_dim]
 
 
-def sample(model: FlowModel, params, x0, cond, z0, flow_steps: int = 1, final_rollout: bool = True):
+def sample(model: FlowModel, params, x0, cond, z0, flow_steps: int = 1, final_rollout: bool = True, gain_table=None):
     """Integrate Z from z0 with `flow_steps` Euler steps of size 1/flow_steps.
 
     Returns (states (B,H,37), actions (B,H,12) or None). For DynaFlow the states are Φ(x0, actions)
     of the last step's predicted actions: feasible by construction. With final_rollout=False
     DynaFlow returns (None, actions) and skips that last MJX rollout, for callers that roll the
     actions out with MuJoCo C (the same Φ, faster on a CPU). For the baselines the states are the
-    integrated flow variable (SA-State for `sa`); SA's actions are its action channels.
+    integrated flow variable (SA-State for `sa`); SA's actions are its action channels. `gain_table` (G, 12), for
+    DynaFlow: the last step's actions scaled about their mean (flow.oscillation) before Φ rolls them out.
     """
     if flow_steps < 1:
         raise ValueError(f"flow_steps: expected >= 1, got {flow_steps}")
@@ -36,8 +38,11 @@ def sample(model: FlowModel, params, x0, cond, z0, flow_steps: int = 1, final_ro
     actions = rolled = None
     for k in range(flow_steps):
         t = jnp.full((batch,), k / flow_steps, z.dtype)
-        if k == flow_steps - 1 and not final_rollout and model.method.name == "dynaflow":
-            return None, model.net.apply(params, z, model.encode_cond(cond), t)
+        if k == flow_steps - 1 and model.method.name == "dynaflow" and (gain_table is not None or not final_rollout):
+            actions = model.net.apply(params, z, model.encode_cond(cond), t)
+            if gain_table is not None:
+                actions = oscillation.scale(actions, cond, gain_table)
+            return (model.rollout()(x0, actions) if final_rollout else None), actions
         z1_hat, actions, rolled = model.predict_x1(params, z, cond, t, x0)
         z = z + (1.0 / flow_steps) * target_to_velocity(z1_hat, z, t)
     if rolled is not None:
