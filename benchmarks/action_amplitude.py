@@ -1,11 +1,11 @@
 """How far a planner's actions swing against the expert's that made its data, per gait and speed band and per joint.
 
-For data windows of a dataset with recorded actions, one plan per window (1 flow step, fixed noise) from the
-window's first state and conditioning; the swing is each joint's standard deviation about the plan's (or the
+For data windows of a dataset with recorded actions, one plan per window (the planner's own sampling, `--flow-steps`
+Euler steps, noise key = window index) from the window's first state and conditioning; the swing is each joint's standard deviation about the plan's (or the
 recorded window's) mean over the horizon, and the ratio planned / recorded tells how much the one-step plan (a mean
 of futures) shrinks it. docs/scenarios.md ("The bound's front legs swing too little") has the figures.
 
-    .venv/bin/python benchmarks/action_amplitude.py DATASET CHECKPOINT [CHECKPOINT ...] [--windows 128]
+    .venv/bin/python benchmarks/action_amplitude.py DATASET CHECKPOINT [CHECKPOINT ...] [--windows 128] [--flow-steps K]
 """
 
 from __future__ import annotations
@@ -13,15 +13,12 @@ from __future__ import annotations
 import argparse
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from dynaflow_drake.data.conditioning import COND_SLICES, GAITS
 from dynaflow_drake.data.dataset import load_dataset
-from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow import batches
-from dynaflow_drake.flow.checkpoint import load_checkpoint
-from dynaflow_drake.flow.planner import model_from_checkpoint
+from dynaflow_drake.flow.planner import check_planner_checkpoint, load_planner
 
 BANDS = {"trot, v_x > 1.4": ("trot", 1.4, 9.0), "bound, v_x 0.3-1.0": ("bound", 0.3, 1.0), "bound, v_x > 1.4": ("bound", 1.4, 9.0)}
 JOINTS = ("FR hip", "FR thigh", "FR calf", "FL hip", "FL thigh", "FL calf",
@@ -38,6 +35,7 @@ def main() -> None:
     ap.add_argument("dataset")
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--windows", type=int, default=128, help="windows per band (default 128)")
+    ap.add_argument("--flow-steps", type=int, default=1, help="Euler steps per plan (default 1, as shipped)")
     args = ap.parse_args()
     ds = load_dataset(args.dataset)
     if ds.actions is None:
@@ -47,13 +45,11 @@ def main() -> None:
     gait = np.argmax(np.asarray(pool["cond"][:, COND_SLICES["gait"]]), axis=1)
     vx = np.asarray(pool["cond"][:, COND_SLICES["linvel"]][:, 0])
     for path in args.checkpoints:
-        ckpt = load_checkpoint(path)
-        model, params = model_from_checkpoint(ckpt), jax.device_put(ckpt.ema_params)
-        if model.method.name != "dynaflow":
-            raise UserInputError(f"{path}: expected a dynaflow checkpoint, got {model.method.name!r}")
-        noise = jax.random.normal(jax.random.PRNGKey(5), (args.windows, model.horizon, model.method.flow_dim))
-        plan = jax.jit(lambda b: model.net.apply(params, noise, model.encode_cond(b["cond"]), jnp.zeros(args.windows)))
-        print(f"{path}: planned / recorded swing per joint ({args.windows} windows per band of {args.dataset})")
+        check_planner_checkpoint(path, ("dynaflow",))
+        planner = load_planner(path, flow_steps=args.flow_steps, batch=args.windows, warm_up=False)
+        keys = np.arange(args.windows, dtype=np.uint32)
+        print(f"{path}, {args.flow_steps} flow step(s): planned / recorded swing per joint ({args.windows} windows per "
+              f"band of {args.dataset})")
         print("| band | " + " | ".join(JOINTS) + " | action RMSE |")
         print("|---" * (len(JOINTS) + 2) + "|")
         for band, (name, lo, hi) in BANDS.items():
@@ -62,7 +58,8 @@ def main() -> None:
                 print(f"| {band} | only {len(idx)} windows |")
                 continue
             b = jax.tree_util.tree_map(lambda a: a[idx], pool)
-            U, E = np.asarray(plan(b)), np.asarray(b["U"])
+            U = planner.plan_batch(np.asarray(b["x0"], np.float64), np.asarray(b["cond"]), keys=keys)[1]
+            E = np.asarray(b["U"])
             ratio = swing(U) / swing(E)
             print(f"| {band} | " + " | ".join(f"{r:.2f}" for r in ratio) + f" | {np.sqrt(((U - E) ** 2).mean()):.3f} |")
 

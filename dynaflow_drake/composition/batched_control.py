@@ -55,6 +55,7 @@ def _hold_act(batch: int):
 
 @functools.lru_cache(maxsize=8)
 def _planner(checkpoint: str, flow_steps: int, cfg: Go1Config, gains: tuple = ()):
+    """The planner of a checkpoint, loaded once per setting (`gains`: PlannerConfig.gain_key)."""
     planner = load_planner(checkpoint, flow_steps=flow_steps, warm_up=False,
                            oscillation_gain={gait: {"front": f, "rear": r} for gait, (f, r) in gains})
     check_planner_robot(planner.cfg, planner.horizon, cfg, checkpoint)
@@ -63,7 +64,7 @@ def _planner(checkpoint: str, flow_steps: int, cfg: Go1Config, gains: tuple = ()
 
 def _dynaflow(ctrl: sc.DynaFlow, cfg: Go1Config, seeds: list[int], ticks: int) -> Controller:
     checkpoint = str(resolve_checkpoint(ctrl.planner.checkpoint, "controller.planner.checkpoint"))
-    gains = ctrl.planner.key()[-1]
+    gains = ctrl.planner.gain_key()
     planner = _planner(checkpoint, ctrl.planner.flow_steps, cfg, gains)
     apc, latency, fixed = ctrl.actions_per_plan, ctrl.latency_ticks, ctrl.planner.fixed_noise_seed
     rh.check_timing(planner.horizon, apc, latency, ctrl.ensemble_plans)
@@ -80,7 +81,7 @@ def _dynaflow_act(cfg: Go1Config, checkpoint: str, flow_steps: int, apc: int, la
                   feedback: cf.Gains | None, gains: tuple):
     """act(): the command feedback's correction updated from what the trials see; on ticks k % apc == 0 a plan from
     it (conditioning in float64, the planner's sampling in float32, trial b's noise from its key), submitted to the
-    receding-horizon core; then the core's action (`gains`: the planner's oscillation gain, PlannerConfig.key)."""
+    receding-horizon core; then the core's action (`gains`: the planner's oscillation gain, PlannerConfig.gain_key)."""
     planner = _planner(checkpoint, flow_steps, cfg, gains)
 
     def act(state, k, seen, command, key_row, params):

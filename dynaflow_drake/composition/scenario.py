@@ -126,10 +126,13 @@ class PlannerConfig:
         """oscillation_gain as flow.oscillation takes it: {gait: {"front": g, "rear": g}}."""
         return {gait: dc.asdict(legs) for gait, legs in self.oscillation_gain.items()}
 
+    def gain_key(self) -> tuple:
+        """oscillation_gain, hashable: ((gait, (front, rear)), ...) sorted by gait."""
+        return tuple(sorted((gait, (legs.front, legs.rear)) for gait, legs in self.oscillation_gain.items()))
+
     def key(self) -> tuple:
         """What a loaded planner depends on, hashable (a cache key)."""
-        gains = tuple(sorted((gait, (legs.front, legs.rear)) for gait, legs in self.oscillation_gain.items()))
-        return self.checkpoint, self.flow_steps, self.fixed_noise_seed, gains
+        return self.checkpoint, self.flow_steps, self.fixed_noise_seed, self.gain_key()
 
 
 @dc.dataclass
