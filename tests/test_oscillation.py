@@ -69,6 +69,19 @@ def test_planner_executes_and_rolls_out_the_scaled_actions():
     assert bool(finite.all()) and np.allclose(np.asarray(U_jax), U1, atol=1e-6)
 
 
+def test_sa_plans_scale_their_actions_and_keep_their_states():
+    from dynaflow_drake.flow.planner import load_planner
+    from dynaflow_drake.physics.model import keyframe_state
+
+    x0, c, keys = np.tile(keyframe_state(GO1), (2, 1)), _cond(["trot", "bound"]), np.array([4, 4], np.uint32)
+    sa = REPO_ROOT / "models" / "checkpoints" / "sa_go1"
+    (X0, U0), (X1, U1) = (load_planner(sa, batch=2, warm_up=False, oscillation_gain=g).plan_batch(x0, c, keys=keys)
+                          for g in (None, BOUND_FRONT))
+    assert np.array_equal(X1, X0)  # SA-State: the flow's own states
+    assert np.allclose(U1, oscillation.scale(U0, c, oscillation.gain_table(BOUND_FRONT)), atol=1e-6)
+    assert not np.allclose(U1[1, :, :6], U0[1, :, :6])
+
+
 def test_benchmark_default_and_option():
     assert G.controller()["oscillation_gain"] == {"bound": {"front": 1.2}}  # as the shipped bound scenarios
     assert G.controller(oscillation_gain={})["oscillation_gain"] == {}

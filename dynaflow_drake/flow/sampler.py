@@ -28,8 +28,9 @@ def sample(model: FlowModel, params, x0, cond, z0, flow_steps: int = 1, final_ro
     of the last step's predicted actions: feasible by construction. With final_rollout=False
     DynaFlow returns (None, actions) and skips that last MJX rollout, for callers that roll the
     actions out with MuJoCo C (the same Φ, faster on a CPU). For the baselines the states are the
-    integrated flow variable (SA-State for `sa`); SA's actions are its action channels. `gain_table` (G, 12), for
-    DynaFlow: the last step's actions scaled about their mean (flow.oscillation) before Φ rolls them out.
+    integrated flow variable (SA-State for `sa`); SA's actions are its action channels. `gain_table` (G, 12): the
+    actions scaled about their mean (flow.oscillation), DynaFlow's before Φ rolls them out, SA's after the flow
+    (its states stay its own prediction).
     """
     if flow_steps < 1:
         raise ValueError(f"flow_steps: expected >= 1, got {flow_steps}")
@@ -47,4 +48,7 @@ def sample(model: FlowModel, params, x0, cond, z0, flow_steps: int = 1, final_ro
         z = z + (1.0 / flow_steps) * target_to_velocity(z1_hat, z, t)
     if rolled is not None:
         return rolled, actions
-    return model.states_from_flow(z), (jnp.clip(z[..., 37:], -1.0, 1.0) if actions is not None else None)
+    if actions is None:
+        return model.states_from_flow(z), None
+    actions = jnp.clip(z[..., 37:], -1.0, 1.0)
+    return model.states_from_flow(z), (actions if gain_table is None else oscillation.scale(actions, cond, gain_table))
