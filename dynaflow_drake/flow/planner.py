@@ -95,8 +95,8 @@ class FlowPlanner:
         self.method = self.model.method.name
         self.batch = batch
         self.checkpoint_path = ckpt.path
-        self.oscillation_gain = dict(oscillation_gain or {})  # {gait: {leg pair: gain}}: flow.oscillation
-        gains = self._gains = oscillation.gain_table(self.oscillation_gain, "oscillation_gain")
+        # {gait: {leg pair: gain}} -> the per-joint table the sampler scales each plan's actions by (flow.oscillation)
+        gains = self._gains = oscillation.gain_table(oscillation_gain or {}, "oscillation_gain")
         self._params = jax.device_put(ckpt.ema_params)
         self._fixed = None if fixed_noise_seed is None else initial_noise(self.model, jax.random.PRNGKey(fixed_noise_seed), batch)
         self._key = jax.random.PRNGKey(0)
@@ -162,6 +162,6 @@ class FlowPlanner:
 def load_planner(checkpoint_path, flow_steps: int = 1, fixed_noise_seed: int | None = None, batch: int = 1,
                  c_rollout: bool | None = None, warm_up: bool = True, oscillation_gain: dict | None = None) -> FlowPlanner:
     """A planner from a checkpoint directory, compiled (warm_up) now (c_rollout: final rollout in MuJoCo C; None:
-    use_mujoco_c's rule; oscillation_gain: flow.oscillation, DynaFlow only)."""
+    use_mujoco_c's rule; oscillation_gain: flow.oscillation, for DynaFlow's and SA's actions)."""
     return FlowPlanner(load_checkpoint(Path(checkpoint_path)), flow_steps, fixed_noise_seed, batch, c_rollout, warm_up,
                        oscillation_gain)
