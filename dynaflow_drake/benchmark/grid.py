@@ -163,10 +163,11 @@ def controller(actions_per_plan: int | None = None, ensemble_plans: int | None =
 
 
 def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, control: dict = CONTROLLER,
-                    disturbances: tuple = ()) -> list:
+                    disturbances: tuple = (), compensation: list | None = None) -> list:
     """The cell's validated trial scenarios (one per seed) driven by the checkpoint under `control` (the corridor:
     its file's own replanning), or for method "expert" by the policy at that path (no corridor: []), each with
-    `disturbances` added to the cell's; no replay, no plots."""
+    `disturbances` added to the cell's and, if given, the robot's motors compensating `compensation` N·m of joint
+    friction (robot.friction_compensation.torque); no replay, no plots."""
     from dynaflow_drake.composition import scenario as sc  # pydrake: not at CLI startup (the CLI imports this module)
 
     if cell.kind in ("tracking", "switch"):
@@ -175,6 +176,8 @@ def trial_scenarios(cell: Cell, grid: Grid, checkpoint: str, method: str, contro
         base = _file_scenario(cell, "push_trial.yaml" if cell.kind == "push" else "open_loop_chain.yaml")
     base.visualization.replay_html, base.plots = False, False
     base.disturbances = list(base.disturbances) + list(disturbances)
+    if compensation is not None:
+        base.robot.friction_compensation = sc.FrictionCompensation(torque=list(compensation))
     if method == "expert":
         if cell.kind == "corridor":
             return []

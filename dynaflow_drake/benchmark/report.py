@@ -12,6 +12,15 @@ def _f(v, fmt: str) -> str:
     return "–" if v is None else format(v, fmt)
 
 
+def _robot_lines(p: dict) -> list[str]:
+    """The trials' added disturbances and the motors' friction compensation, as a paragraph (none: no lines)."""
+    parts = [f"!{d['tag']} " + ", ".join(f"{k} {v}" for k, v in d.items() if k != "tag" and v not in (None, []))
+             for d in p.get("disturbances", [])]
+    if p.get("friction_compensation"):
+        parts.append(f"the motors compensate {p['friction_compensation']} N·m of joint friction")
+    return ["Every trial: " + "; ".join(parts) + ".", ""] if parts else []
+
+
 def table_markdown(results: dict) -> str:
     """One row per (cell, checkpoint): survival, speed errors (mean / RMS), |drift|, contact score."""
     p = results["protocol"]
@@ -26,6 +35,7 @@ def table_markdown(results: dict) -> str:
                        for gait, gains in c.get("oscillation_gain", {}).items())
              + "; the corridor cells run "
              "their scenario's open-loop chain.", "",
+             *_robot_lines(p),
              f"Errors: achieved − commanded in the heading frame over the ticks after the {p['settle_s']:g} s settle "
              "and before a fall (mean / RMS; m/s, rad/s); measured: those ticks' total time over the seeds; fell at: "
              f"mean fall time of the seeds that fell; tracked: survived with a mean v_x error within ±{TRACKED_VX:g} m/s. "

@@ -73,9 +73,10 @@ def load_experts(named: dict[str, Path]) -> list[Checkpoint]:
 
 
 def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out: Path, progress: bool = True,
-                  control: dict = G.CONTROLLER, disturbances: tuple = ()) -> dict:
+                  control: dict = G.CONTROLLER, disturbances: tuple = (), compensation: list | None = None) -> dict:
     """Run the grid for every checkpoint under `control` (grid.controller()), each trial with `disturbances` (scenario
-    entries) added; write out/results.json, table.md, speed.png; return results.json's dict."""
+    entries) added and the motors' friction `compensation` (N·m per joint type, None: none); write out/results.json,
+    table.md, speed.png; return results.json's dict."""
     if backend not in BACKENDS:
         raise UserInputError(f"--backend: expected one of {list(BACKENDS)}, got {backend!r}")
     t0 = time.perf_counter()
@@ -85,7 +86,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
     for ck in checkpoints:
         for cell in cells:
             bar.set_postfix_str(f"{ck.name}: {cell.name}")
-            trials = G.trial_scenarios(cell, grid, ck.path, ck.method, control, disturbances)
+            trials = G.trial_scenarios(cell, grid, ck.path, ck.method, control, disturbances, compensation)
             batched = backend == "batched" and cell.kind != "corridor"
             outcomes = _run_batched(trials, progress) if batched else [_run_drake(t, planners) for t in trials]
             for trial, (X, extra) in zip(trials, outcomes):
@@ -102,6 +103,7 @@ def run_benchmark(checkpoints: list[Checkpoint], grid: G.Grid, backend: str, out
             "grid": grid.name, "grid_definition": dataclasses.asdict(grid), "cells": [dataclasses.asdict(c) for c in cells],
             "seeds": grid.seed_list(), "backend": backend, "controller": dict(control),
             "disturbances": [{"tag": type(d).__name__, **dataclasses.asdict(d)} for d in disturbances],
+            "friction_compensation": None if compensation is None else list(compensation),
             "control_dt": cfg.control_dt, "ramp_s": G.RAMP_S,
             "settle_s": grid.settle_s, "start": "the robot model's keyframe (standing)", "robot_model_hash": model_hash(cfg),
             "checkpoints": [dataclasses.asdict(ck) for ck in checkpoints], "machine": machine_info(),

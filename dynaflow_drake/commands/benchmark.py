@@ -51,6 +51,10 @@ def register(subparsers, bench) -> None:
     c.add_argument("--command-feedback", action="store_true",
                    help="condition each plan on the command plus an integral of its tracking error (the scenarios' "
                         "default controller.command_feedback)")
+    c.add_argument("--friction-compensation", default=None, metavar="A,H,K",
+                   help="the robot's motors add a feed-forward torque against this much dry joint friction (N·m: one "
+                        "value, or abduction,hip,knee; robot.friction_compensation), e.g. 0.3,0.3,1.0 beside "
+                        "--disturbance '!JointFriction {frictionloss: [0.3, 0.3, 1.0]}'")
     c.add_argument("--out", type=Path, required=True, help="output folder")
     c.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
     c.set_defaults(func=_closed_loop)
@@ -96,10 +100,25 @@ def _closed_loop(args) -> int:
         raise UserInputError(f"--expert: name {sorted(set(named) & set(experts))[0]!r} is also a --checkpoint's; pick distinct names")
     checkpoints = load_checkpoints(named) + load_experts(experts)
     disturbances = tuple(parse_entry_text(text, f"--disturbance {text}") for text in args.disturbance)
-    results = run_benchmark(checkpoints, grid, args.backend, args.out, args.progress, control, disturbances)
+    compensation = parse_compensation(args.friction_compensation)
+    results = run_benchmark(checkpoints, grid, args.backend, args.out, args.progress, control, disturbances, compensation)
     print((Path(args.out) / "table.md").read_text(), end="")
     print(f"{len(results['trials'])} trials in {results['wall_s']:.1f} s; wrote {args.out}/results.json, table.md, speed.png")
     return 0
+
+
+def parse_compensation(text: str | None) -> list[float] | None:
+    """--friction-compensation '0.3,0.3,1.0' -> [0.3, 0.3, 1.0] (one or three torques in [0, 10] N·m); None -> None."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (1, 3) or not all(0.0 <= v <= 10.0 for v in values):
+        raise UserInputError(f"--friction-compensation: expected one or three torques in [0, 10] N·m (abduction,hip,knee), "
+                             f"got {text!r}")
+    return values
 
 
 def parse_gain(values: list[str] | None) -> dict | None:

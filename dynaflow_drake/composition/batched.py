@@ -116,7 +116,7 @@ def _rollout(trials: list[sc.Scenario], realized: list, key: tuple, desc: str, p
               "wrench": np.stack([np.zeros((ticks, 6)) if r.wrench is None else r.wrench[:ticks] for r in realized],
                                  axis=1).astype(np.float32),
               "noise": noise, "arrivals": arrivals, "controller": controller.inputs}
-    run = _program(cfg, controller.act, stage_key, key, fields is not None)
+    run = _program(cfg, controller.act, stage_key, key, fields is not None, sc.friction_compensation(scenario.robot))
     carry = (x0, controller.state, buffers, link)
     static_args = (controller.args, delays, fields)
 
@@ -188,11 +188,11 @@ def _link(realized: list, ticks: int):
 
 
 @functools.lru_cache(maxsize=16)
-def _program(cfg, act, stage_key, structure: tuple, varying: bool):
+def _program(cfg, act, stage_key, structure: tuple, varying: bool, compensation=None):
     """The jitted scan over CHUNK ticks for one configuration: the controller's act (cached per its settings), the
-    observation stages' shape (None: the controller sees nothing), the model structure and whether the trials step
-    their own models."""
-    step = batched_plant.step_fn(cfg, structure, varying)
+    observation stages' shape (None: the controller sees nothing), the model structure, whether the trials step
+    their own models, and the motors' friction compensation (None: none)."""
+    step = batched_plant.step_fn(cfg, structure, varying, compensation)
 
     def tick(carry, xs, args):
         x, state, buffers, link = carry

@@ -84,13 +84,14 @@ def trial_fields(cfg: Go1Config, realized: list, key: tuple = ()):
 
 
 @functools.lru_cache(maxsize=8)
-def step_fn(cfg: Go1Config, key: tuple, varying: bool):
+def step_fn(cfg: Go1Config, key: tuple, varying: bool, compensation=None):
     """Jitted f(x (B, 37), u (B, 12), wrench (B, 6), fields) -> x' (B, 37): the vmapped MJX control step of the base
-    model of structure `key`, with the trials' varying leaves (trial_fields) in its place when `varying`. One jit, so
-    that every loop traced in a process reuses its trace."""
+    model of structure `key`, with the trials' varying leaves (trial_fields) in its place when `varying`, the motors
+    adding `compensation`'s torque (robot.friction_compensation; None: none). One jit, so that every loop traced in a
+    process reuses its trace."""
     phys = get_physics(cfg)
     if not varying:
-        return jax.jit(lambda x, u, w, fields: jax.vmap(phys.step)(x, u, w))
+        return jax.jit(lambda x, u, w, fields: jax.vmap(lambda *a: phys.step(*a, compensation=compensation))(x, u, w))
     leaves, treedef = jax.tree_util.tree_flatten(base_model(cfg, key))
     index = [i for i, _ in varying_leaves(cfg, key)]
 
@@ -98,6 +99,6 @@ def step_fn(cfg: Go1Config, key: tuple, varying: bool):
         m = list(leaves)
         for i, v in zip(index, values):
             m[i] = v
-        return phys.step(x, u, w, jax.tree_util.tree_unflatten(treedef, m))
+        return phys.step(x, u, w, jax.tree_util.tree_unflatten(treedef, m), compensation)
 
     return jax.jit(lambda x, u, w, fields: jax.vmap(one)(x, u, w, fields))

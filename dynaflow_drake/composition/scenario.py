@@ -32,6 +32,7 @@ from dynaflow_drake.disturbances.registry import Disturbance
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import resolve_path
 from dynaflow_drake.hardware.config import Go1Hardware  # the `!Go1Hardware` robot is the hardware station's config
+from dynaflow_drake.robot import friction_compensation as fc
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import COMMAND_ENVELOPE, GO1, Go1Config
 
@@ -64,15 +65,27 @@ class InitialState:
 
 
 @dc.dataclass
+class FrictionCompensation:
+    """The motors' feed-forward torque against dry joint friction, tau_ff = torque * tanh((q* - q) / band)
+    (robot.friction_compensation): `torque` N·m, one value for every joint or three (abduction, hip, knee); `band`
+    rad, within which of its target a joint's compensation fades."""
+
+    torque: typing.List[Annotated[float, Range(0.0, 10.0, "N·m")]] = dc.field(default_factory=lambda: [0.3, 0.3, 1.0])
+    band: Annotated[float, Range(0.0, 1.0, "rad", open="lo")] = 0.02
+
+
+@dc.dataclass
 class MujocoGo1:
-    """The simulated Go1 (MuJoCo C plant). It starts at `keyframe`, or at `initial_state` if given.
-    Relative paths: current directory first, then the repo root."""
+    """The simulated Go1 (MuJoCo C plant). It starts at `keyframe`, or at `initial_state` if given. With
+    `friction_compensation` its motors add a feed-forward torque against joint friction (the model's and a
+    !JointFriction's; none by default). Relative paths: current directory first, then the repo root."""
 
     model: str = "models/go1/scene.xml"
     keyframe: str = "home"
     initial_state: typing.Optional[InitialState] = None
     observation: Observation = dc.field(default_factory=Observation)
     action_scale: str = "default"  # a name of robot.config.ACTION_SCALES; must be the planner checkpoint's
+    friction_compensation: typing.Optional[FrictionCompensation] = None
 
 
 @dc.dataclass
@@ -404,6 +417,12 @@ def robot_config(scenario: Scenario) -> Go1Config:
     return GO1
 
 
+def friction_compensation(robot) -> fc.Compensation | None:
+    """The motors' friction compensation of a scenario's robot (None: none, or a robot without it)."""
+    comp = getattr(robot, "friction_compensation", None)
+    return None if comp is None else fc.make(comp.torque, comp.band)
+
+
 def _needs(source: str):
     """need(cond, key, expected, got): raise the one-line UserInputError of a failed check."""
     def need(cond: bool, key: str, expected: str, got) -> None:
@@ -425,6 +444,10 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
         init = scenario.robot.initial_state
         if init is not None:
             need(bool(init.dataset), "robot.initial_state.dataset", "a dataset file (.npz or chunk folder)", init.dataset)
+        comp = getattr(scenario.robot, "friction_compensation", None)
+        if comp is not None:
+            need(len(comp.torque) in (1, 3), "robot.friction_compensation.torque",
+                 "one value or three (abduction, hip, knee)", comp.torque)
         for group in scenario.robot.observation.noise_std:
             need(group in S.GROUPS, f"robot.observation.noise_std.{quote(group)}", f"a state group in {sorted(S.GROUPS)}", group)
     else:

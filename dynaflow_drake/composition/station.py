@@ -111,7 +111,8 @@ def _make_sim_station(robot, cfg: Go1Config, seed: int, x0: np.ndarray, meshcat:
     if isinstance(robot, sc.DrakeGo1):
         plant = b.AddNamedSystem("go1_drake", DrakeGo1Plant(robot, cfg, x0, meshcat, publish_period, model=model))
     else:
-        plant = b.AddNamedSystem("go1_mujoco", MujocoGo1Plant(cfg, initial_state=x0, model=model))
+        plant = b.AddNamedSystem("go1_mujoco", MujocoGo1Plant(cfg, initial_state=x0, model=model,
+                                                              compensation=sc.friction_compensation(robot)))
     b.ExportInput(plant.GetInputPort("action"), "action")
     b.ExportInput(plant.GetInputPort("applied_wrench"), "applied_wrench")
     latency, std = robot.observation.latency_ticks, observer_noise_std(robot)

@@ -18,6 +18,7 @@ from dynaflow_drake.physics.mjx_import import mjx
 from dynaflow_drake.jax_setup import enable_compilation_cache
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.physics.model import body_id, load_model
+from dynaflow_drake.robot import friction_compensation
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import Go1Config
 
@@ -52,15 +53,21 @@ class MjxPhysics:
         """mjx.Data at state x (37,) holding the joint targets of action u (12,); every other field at its default."""
         return self._data0.replace(qpos=x[: S.NQ], qvel=x[S.NQ :], ctrl=self.cfg.action_to_target(u, xp=jnp))
 
-    def step(self, x, u, trunk_wrench=None, model=None):
+    def step(self, x, u, trunk_wrench=None, model=None, compensation=None):
         """One control step: x (37,), u (12,) -> next state (37,).
 
         trunk_wrench (6,), optional: a world-frame wrench [torque; force] (Drake's order) on the trunk's centre of
         mass held over the step (xfrc_applied, the field MujocoGo1Plant's applied_wrench input sets); None leaves
         the graph as Φ's. model, optional: an mjx.Model of the same structure to step instead of self.model (e.g.
-        with disturbed parameters)."""
+        with disturbed parameters). compensation, optional: a robot.friction_compensation.Compensation whose
+        feed-forward torque (from the step's first state) the motors add to their PD torque, carried as a shift of
+        the position target by tau_ff / kp (so the motor's torque limit still applies; at a joint limit the model's
+        control range clamps the shift)."""
         with jax.default_matmul_precision("highest"):
             d = self.data(x, u)
+            if compensation is not None:
+                tau = friction_compensation.torque(compensation, d.ctrl, x[S.JOINT_POS], jnp)
+                d = d.replace(ctrl=d.ctrl + tau / self.cfg.kp)
             if trunk_wrench is not None:
                 w = jnp.concatenate([trunk_wrench[3:], trunk_wrench[:3]])  # MuJoCo's order: [force; torque]
                 d = d.replace(xfrc_applied=d.xfrc_applied.at[body_id(self.mj_model, "trunk")].set(w))

@@ -18,11 +18,13 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dynaflow_drake.physics import instability
 from dynaflow_drake.physics.model import body_id, foot_contact_forces, foot_geom_ids, keyframe_state, load_model
+from dynaflow_drake.robot import friction_compensation
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import GO1, Go1Config
 from dynaflow_drake.robot.low_level import LOW_CMD_SIZE, LOW_STATE_SIZE
 
 _TAU, _ACC, _FOOT = slice(37, 49), slice(49, 52), slice(52, 56)
+_TAU_FF = slice(48, 60)  # of the low command
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
@@ -43,11 +45,14 @@ class MujocoGo1Plant(LeafSystem):
     """Go1 in MuJoCo. Inputs: `action` (12) or `low_cmd` (60), `applied_wrench` (6, world, Drake order
     [torque; force] at the trunk CoM), all optional. Outputs: `state` (37), `low_state` (50).
     `model`: a model to simulate instead of load_model(cfg) (e.g. edited by disturbances.registry.edit_model); its
-    actuator gain relative to cfg.kp scales each motor's torque (the motor strength)."""
+    actuator gain relative to cfg.kp scales each motor's torque (the motor strength). `compensation`
+    (robot.friction_compensation): the feed-forward torque an `action` command carries (a `low_cmd` carries its own)."""
 
-    def __init__(self, cfg: Go1Config = GO1, initial_state: np.ndarray | None = None, model: mujoco.MjModel | None = None):
+    def __init__(self, cfg: Go1Config = GO1, initial_state: np.ndarray | None = None, model: mujoco.MjModel | None = None,
+                 compensation: friction_compensation.Compensation | None = None):
         super().__init__()
         self.cfg = cfg
+        self._compensation = compensation
         self._m = load_model(cfg) if model is None else model
         self._strength = self._m.actuator_gainprm[:, 0] / cfg.kp
         self._m.actuator_gainprm[:, 0] = 1.0  # ctrl carries strength (kp q* + kd dq* + tau_ff)
@@ -71,7 +76,7 @@ class MujocoGo1Plant(LeafSystem):
         S.check_state(x, "x", batch=False)
         context.get_mutable_discrete_state(self._xd).SetFromVector(np.concatenate([x, np.zeros(19)]))
 
-    def _command(self, context) -> np.ndarray:
+    def _command(self, context, x: np.ndarray) -> np.ndarray:
         has_cmd, has_act = self._low_cmd.HasValue(context), self._action.HasValue(context)
         if has_cmd and has_act:
             raise RuntimeError("MujocoGo1Plant: connect either `action` or `low_cmd`, not both")
@@ -80,6 +85,8 @@ class MujocoGo1Plant(LeafSystem):
         else:
             u = np.asarray(self._action.Eval(context)) if has_act else np.zeros(S.ACTION_DIM)
             cmd, port = action_to_low_cmd(self.cfg, u), "action"
+            if self._compensation is not None:
+                cmd[_TAU_FF] = friction_compensation.torque(self._compensation, cmd[:12], x[S.JOINT_POS])
         if not np.all(np.isfinite(cmd)):
             raise ValueError(f"MujocoGo1Plant: non-finite value on input port `{port}` at t={context.get_time():.3f}")
         return cmd
@@ -90,7 +97,7 @@ class MujocoGo1Plant(LeafSystem):
         x = xd[: S.STATE_DIM]
         if not np.all(np.isfinite(x)):  # diverged: stays so (the runner ends the run)
             return
-        q_t, dq_t, kp, kd, tau = np.split(self._command(context), 5)
+        q_t, dq_t, kp, kd, tau = np.split(self._command(context, x), 5)
         d.time = context.get_time()
         d.qpos[:] = x[: S.NQ]
         d.qvel[:] = x[S.NQ :]

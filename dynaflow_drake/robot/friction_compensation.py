@@ -1,0 +1,42 @@
+"""Dry-friction compensation in the motor command, for B states at once (numpy or jax.numpy, `xp`).
+
+A real Go1's gearboxes have dry friction that the planner's model (models/go1/go1.xml) leaves out: it eats the small
+corrections of a plan, so a trot that starts from standing can stay stuck in a crouch and a fast trot walks slow
+(docs/scenarios.md). The motor command's feed-forward torque can cancel it, as robot controllers commonly do:
+
+    tau_ff = torque * tanh((q* - q) / band)
+
+per joint, towards the joint's position target q*, so it points where the PD pulls and fades inside `band` rad of
+the target (no chattering at rest). `torque` is the friction the user believes the joints have (N·m, per joint type:
+abduction, hip, knee). It is added to the PD torque before the motor's torque limit, in every plant that simulates
+the motor (the MuJoCo C plant, the batched MJX plant); the planner's Φ never has it.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from dynaflow_drake.robot.config import LEGS
+
+
+class Compensation(NamedTuple):
+    """The compensation's numbers, hashable (part of a compiled plant step's key): `torque` (12,) N·m per joint in
+    the robot's joint order, `band` rad."""
+
+    torque: tuple
+    band: float
+
+
+def make(torque_per_type, band: float) -> Compensation | None:
+    """A Compensation from one torque for every joint or three (abduction, hip, knee); None if every torque is 0."""
+    per_type = np.broadcast_to(np.asarray(torque_per_type, float), 3)
+    if not np.any(per_type > 0):
+        return None
+    return Compensation(tuple(float(t) for t in np.tile(per_type, len(LEGS))), float(band))
+
+
+def torque(comp: Compensation, q_target, q, xp=np):
+    """(..., 12) the feed-forward torque towards targets q_target from joint positions q (..., 12)."""
+    return xp.asarray(comp.torque, q.dtype) * xp.tanh((q_target - q) / comp.band)
