@@ -87,6 +87,16 @@ def test_bad_input_is_a_one_line_error(tmp_path, capsys, args, message):
     assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
 
 
+def test_a_compensated_base_robot_is_refused():
+    from dynaflow_drake.errors import UserInputError
+    from dynaflow_drake.sim2sim.run import plant_scenarios
+
+    base = sc.load_scenario(scenario_text="robot: !MujocoGo1 {friction_compensation: {torque: [0.3]}}")
+    with pytest.raises(UserInputError, match="robot.friction_compensation: expected none"):
+        plant_scenarios(base, sc.DrakeGo1())
+    assert plant_scenarios(sc.Scenario(), sc.DrakeGo1())["drake"].robot.keyframe == "home"
+
+
 class _RolloutPlanner:
     """The planner contract with small random actions (no checkpoint needed)."""
 

@@ -33,7 +33,11 @@ def plant_scenarios(base: sc.Scenario, drake_robot: sc.DrakeGo1) -> dict[str, sc
     observation; no replay, no plots, no early stop (every run lasts the whole duration)."""
     if not isinstance(base.robot, sc.MujocoGo1):
         raise UserInputError(f"robot: expected !MujocoGo1 in the base scenario (the reference plant), got !{type(base.robot).__name__}")
-    common = {f.name: getattr(base.robot, f.name) for f in dataclasses.fields(sc.MujocoGo1)}
+    if base.robot.friction_compensation is not None:
+        raise UserInputError("robot.friction_compensation: expected none in a sim-to-sim comparison (the Drake plant has "
+                             "no joint friction to compensate)")
+    drake_fields = {f.name for f in dataclasses.fields(sc.DrakeGo1)}
+    common = {f.name: getattr(base.robot, f.name) for f in dataclasses.fields(sc.MujocoGo1) if f.name in drake_fields}
     quiet = dict(visualization=dataclasses.replace(base.visualization, replay_html=False), plots=False, stop_on_failure=False)
     return {"mujoco": dataclasses.replace(base, **quiet),
             "drake": dataclasses.replace(base, robot=dataclasses.replace(drake_robot, **common), **quiet)}
