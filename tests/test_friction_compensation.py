@@ -101,3 +101,32 @@ def test_the_benchmark_flag_sets_every_trial_robot():
         assert trials and all(sc.friction_compensation(t.robot) == fc.make([0.5], 0.02) for t in trials), cell.name
         assert all(sc.friction_compensation(t.robot) is None
                    for t in G.trial_scenarios(cell, grid, "models/checkpoints/dynaflow_go1", "dynaflow"))
+
+
+def test_the_hardware_safety_layer_sends_it_within_the_torque_limit(cfg):
+    import dataclasses
+
+    from dynaflow_drake.hardware.config import GainPhase, Go1Hardware, WalkPhase
+    from dynaflow_drake.hardware.safety import Desired, Measured, Phase, SafetyLayer
+
+    hw = Go1Hardware(stand_up=GainPhase(0.0), hold=GainPhase(0.0), walk=WalkPhase(0.0),
+                     friction_compensation=fc.FrictionCompensation([0.3, 0.3, 1.0]))
+    q = np.asarray(cfg.nominal_pose) + 0.01 * np.arange(12) / 12  # within a band of the targets: tanh's slope
+    measured = Measured(0.0, q, np.zeros(12), np.zeros(12))
+
+    def walk(hw, u):
+        cmd, report = SafetyLayer(hw, cfg).step(0.0, measured, Desired(0.0, u), False)
+        assert report.phase == Phase.WALK
+        return cmd
+
+    u = np.full(12, 0.02)
+    cmd = walk(hw, u)
+    np.testing.assert_allclose(cmd.tau, fc.torque(COMP, cfg.action_to_target(u), q), atol=1e-12)
+    assert np.abs(cmd.tau).max() > 0.05 and np.all(walk(dataclasses.replace(hw, friction_compensation=None), u).tau == 0)
+    far = walk(hw, np.ones(12))  # a target the PD torque limit cuts: the compensation is counted in that limit
+    total = far.kp * (far.q - q) + far.tau
+    assert np.all(np.abs(total) <= np.asarray(cfg.torque_limit) + 1e-9) and np.abs(total).max() > 20
+    with pytest.raises(UserInputError, match=re.escape("robot.friction_compensation.torque: expected one value or three")):
+        dataclasses.replace(hw, friction_compensation=fc.FrictionCompensation([0.3, 0.3])).validate()
+    with pytest.raises(UserInputError, match=re.escape("robot.friction_compensation.band: expected")):
+        dataclasses.replace(hw, friction_compensation=fc.FrictionCompensation([0.3], 0.0)).validate()

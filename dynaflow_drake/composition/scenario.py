@@ -33,6 +33,7 @@ from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.io import resolve_path
 from dynaflow_drake.hardware.config import Go1Hardware  # the `!Go1Hardware` robot is the hardware station's config
 from dynaflow_drake.robot import friction_compensation as fc
+from dynaflow_drake.robot.friction_compensation import FrictionCompensation
 from dynaflow_drake.robot import state as S
 from dynaflow_drake.robot.config import COMMAND_ENVELOPE, GO1, Go1Config
 
@@ -62,16 +63,6 @@ class InitialState:
     dataset: str = ""
     trajectory: Annotated[int, NON_NEGATIVE] = 0
     step: Annotated[int, NON_NEGATIVE] = 0
-
-
-@dc.dataclass
-class FrictionCompensation:
-    """The motors' feed-forward torque against dry joint friction, tau_ff = torque * tanh((q* - q) / band)
-    (robot.friction_compensation): `torque` N·m, one value for every joint or three (abduction, hip, knee); `band`
-    rad, within which of its target a joint's compensation fades."""
-
-    torque: typing.List[Annotated[float, Range(0.0, 10.0, "N·m")]] = dc.field(default_factory=lambda: [0.3, 0.3, 1.0])
-    band: Annotated[float, Range(0.0, 1.0, "rad", open="lo")] = 0.02
 
 
 @dc.dataclass
@@ -420,7 +411,7 @@ def robot_config(scenario: Scenario) -> Go1Config:
 def friction_compensation(robot) -> fc.Compensation | None:
     """The motors' friction compensation of a scenario's robot (None: none, or a robot without it)."""
     comp = getattr(robot, "friction_compensation", None)
-    return None if comp is None else fc.make(comp.torque, comp.band)
+    return None if comp is None else comp.compensation()
 
 
 def _needs(source: str):
@@ -440,14 +431,12 @@ def validate(scenario: Scenario, source: str = "scenario", cfg: Go1Config = GO1)
     if bad:
         need(False, *bad)
     need(scenario.failure in FAILURE_CRITERIA, "failure", f"one of {list(FAILURE_CRITERIA)}", scenario.failure)
+    if getattr(scenario.robot, "friction_compensation", None) is not None:
+        scenario.robot.friction_compensation.check(f"{source}: robot.friction_compensation")
     if isinstance(scenario.robot, (MujocoGo1, DrakeGo1)):
         init = scenario.robot.initial_state
         if init is not None:
             need(bool(init.dataset), "robot.initial_state.dataset", "a dataset file (.npz or chunk folder)", init.dataset)
-        comp = getattr(scenario.robot, "friction_compensation", None)
-        if comp is not None:
-            need(len(comp.torque) in (1, 3), "robot.friction_compensation.torque",
-                 "one value or three (abduction, hip, knee)", comp.torque)
         for group in scenario.robot.observation.noise_std:
             need(group in S.GROUPS, f"robot.observation.noise_std.{quote(group)}", f"a state group in {sorted(S.GROUPS)}", group)
     else:

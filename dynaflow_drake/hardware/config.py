@@ -13,6 +13,7 @@ import math
 import typing
 
 from dynaflow_drake.errors import UserInputError
+from dynaflow_drake.robot.friction_compensation import FrictionCompensation
 
 BASE_STATE_SOURCES = ("kinematic", "external")
 LINKS = ("process", "thread")
@@ -96,6 +97,9 @@ class Go1Hardware:
     power_trip_cycles: int = 5
     # Actions outside [-action_limit, action_limit] (or non-finite) are replaced by damping.
     action_limit: float = 1.0
+    # The motors' feed-forward torque against dry joint friction, tau_ff = torque * tanh((q* - q) / band), sent
+    # while the motors servo (robot.friction_compensation; None: tau_ff = 0).
+    friction_compensation: typing.Optional[FrictionCompensation] = None
     # State estimation.
     base_state_source: str = "kinematic"
     foot_force_scale: float = 1.0
@@ -176,6 +180,8 @@ class Go1Hardware:
             raise UserInputError(f"{key}.position_lower: expected each value below position_upper, got {self.position_lower} vs {self.position_upper}")
         if not all(v > 0 for v in self.velocity_limit):
             raise UserInputError(f"{key}.velocity_limit: expected 12 positive numbers, got {self.velocity_limit}")
+        if self.friction_compensation is not None:
+            self.friction_compensation.check(f"{key}.friction_compensation")
         if self.base_state_source not in BASE_STATE_SOURCES:
             raise UserInputError(f"{key}.base_state_source: expected one of {list(BASE_STATE_SOURCES)}, got {self.base_state_source!r}")
 

@@ -17,7 +17,8 @@ Per cycle, in order:
   `walk.ramp_seconds` (gains too) and then tracks it; after `sit_down(now)` SIT_DOWN blends from
   the last target and gains to `sit_down.pose` and its gains. The target is clamped to the position limits and moved so
   that the motor PD torque predicted from the measured state stays within the torque limits;
-  Kp, Kd from the phase, dq* = 0, tau_ff = 0.
+  Kp, Kd from the phase, dq* = 0, tau_ff = 0, or with `friction_compensation` the feed-forward torque against
+  the joints' dry friction towards q* (robot.friction_compensation), counted in that torque limit.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import numpy as np
 
 from dynaflow_drake.hardware.codec import POS_STOP_F, SERVO_MODE
 from dynaflow_drake.hardware.config import Go1Hardware
+from dynaflow_drake.robot import friction_compensation
 from dynaflow_drake.robot.config import GO1, Go1Config
 
 log = logging.getLogger(__name__)
@@ -134,6 +136,7 @@ class SafetyLayer:
         self.torque_limit = hw.torque_limit_scale * np.asarray(cfg.torque_limit)
         self.velocity_limit = np.asarray(hw.velocity_limit)
         self.damping = damping_command(hw)
+        self.compensation = None if hw.friction_compensation is None else hw.friction_compensation.compensation()
         self.latched = Fault.NONE
         self.events: list[tuple[float, str, str]] = []  # (time, fault, why) of each latch, in order
         self.invalid_commands = 0
@@ -228,11 +231,14 @@ class SafetyLayer:
     def _servo(self, q_target: np.ndarray, m: Measured, kp: float, kd: float) -> MotorCommand:
         dq_target = np.zeros(NUM_JOINTS)
         q = np.clip(q_target, self.lower, self.upper)
-        if kp > 0.0:  # move q* so that the motor's PD torque, predicted from the measured state, is within limits
-            damping_torque = kd * (dq_target - m.dq)
-            torque = np.clip(kp * (q - m.q) + damping_torque, -self.torque_limit, self.torque_limit)
-            q = np.clip(m.q + (torque - damping_torque) / kp, self.lower, self.upper)
-        return MotorCommand(np.full(NUM_JOINTS, SERVO_MODE), q, dq_target, np.zeros(NUM_JOINTS),
+        tau_ff = np.zeros(NUM_JOINTS)
+        if kp > 0.0:  # move q* so that the motor's torque, predicted from the measured state, is within limits
+            if self.compensation is not None:
+                tau_ff = friction_compensation.torque(self.compensation, q, np.asarray(m.q, float))
+            other = kd * (dq_target - m.dq) + tau_ff
+            torque = np.clip(kp * (q - m.q) + other, -self.torque_limit, self.torque_limit)
+            q = np.clip(m.q + (torque - other) / kp, self.lower, self.upper)
+        return MotorCommand(np.full(NUM_JOINTS, SERVO_MODE), q, dq_target, tau_ff,
                             np.full(NUM_JOINTS, kp), np.full(NUM_JOINTS, kd))
 
     def _valid_action(self, u) -> bool:

@@ -9,16 +9,44 @@ corrections of a plan, so a trot that starts from standing can stay stuck in a c
 per joint, towards the joint's position target q*, so it points where the PD pulls and fades inside `band` rad of
 the target (no chattering at rest). `torque` is the friction the user believes the joints have (N·m, per joint type:
 abduction, hip, knee). It is added to the PD torque before the motor's torque limit, in every plant that simulates
-the motor (the MuJoCo C plant, the batched MJX plant); the planner's Φ never has it.
+the motor (the MuJoCo C plant, the batched MJX plant) and by the hardware safety layer (the Go1's tau_ff); the
+planner's Φ never has it. The Drake MultibodyPlant has no friction loss and takes none.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses as dc
+import typing
+from typing import Annotated, NamedTuple
 
 import numpy as np
 
+from dynaflow_drake.config_schema import Range
+from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.robot.config import LEGS
+
+
+@dc.dataclass
+class FrictionCompensation:
+    """A robot's `friction_compensation:` entry: `torque` N·m, one value for every joint or three (abduction, hip,
+    knee); `band` rad, within which of its target a joint's compensation fades."""
+
+    torque: typing.List[Annotated[float, Range(0.0, 10.0, "N·m")]] = dc.field(default_factory=lambda: [0.3, 0.3, 1.0])
+    band: Annotated[float, Range(0.0, 1.0, "rad", open="lo")] = 0.02
+
+    def check(self, key: str) -> None:
+        """One or three torques in [0, 10] N·m, a band in (0, 1] rad (UserInputError naming `key`)."""
+        if len(self.torque) not in (1, 3):
+            raise UserInputError(f"{key}.torque: expected one value or three (abduction, hip, knee), got {self.torque!r}")
+        for i, t in enumerate(self.torque):
+            if not 0.0 <= t <= 10.0:  # NaN too
+                raise UserInputError(f"{key}.torque[{i}]: expected a number in [0, 10] N·m, got {t!r}")
+        if not 0.0 < self.band <= 1.0:
+            raise UserInputError(f"{key}.band: expected a number in (0, 1] rad, got {self.band!r}")
+
+    def compensation(self) -> "Compensation | None":
+        """These numbers per joint (None if every torque is 0)."""
+        return make(self.torque, self.band)
 
 
 class Compensation(NamedTuple):
