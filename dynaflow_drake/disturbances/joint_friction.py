@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from dynaflow_drake.disturbances.base import Number, Seed, check_value, draw_float
-from dynaflow_drake.robot.config import JOINT_NAMES
+from dynaflow_drake.robot.config import JOINT_NAMES, per_joint_type
 
 NAME = "joint_friction"
 REPEATABLE = False
@@ -63,12 +63,6 @@ def acts_on(d: JointFriction) -> set[str]:
     return {"model"}
 
 
-def per_joint(values) -> np.ndarray:
-    """(12,) a field's value per joint, in the joint order of robot.config (hip, thigh, calf per leg)."""
-    v = np.broadcast_to(np.asarray(values, float), 3)
-    return np.tile(v, 4)
-
-
 def _dofs(m: mujoco.MjModel) -> np.ndarray:
     return np.array([m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in JOINT_NAMES])
 
@@ -78,7 +72,7 @@ def edit_model(m: mujoco.MjModel, d: JointFriction) -> bool:
     for name, field in FIELDS.items():
         if not getattr(d, name):
             continue
-        values, model = per_joint(getattr(d, name)) * (1.0 if name == "armature" else d.scale), getattr(m, field)
+        values, model = per_joint_type(getattr(d, name)) * (1.0 if name == "armature" else d.scale), getattr(m, field)
         changed |= bool(np.any(model[dofs] != values))
         model[dofs] = values
     return changed

@@ -32,6 +32,12 @@ def _per_leg(hip: float, thigh: float, calf: float) -> tuple[float, ...]:
     return (hip, thigh, calf) * len(LEGS)
 
 
+def per_joint_type(values) -> np.ndarray:
+    """(12,) one value for every joint, or three (hip, thigh, calf: abduction, hip, knee), per joint in JOINT_NAMES'
+    order."""
+    return np.tile(np.broadcast_to(np.asarray(values, float), len(JOINT_KINDS)), len(LEGS))
+
+
 # Named action scales (rad per unit u, per joint). "default": trot/bound (the Simulation Rollouts). "gallop":
 # the retargeted German Shepherd gallop, whose joint angles lie up to 0.70 (hip), 1.44 (thigh) and 0.65 (calf)
 # rad from the nominal pose (docs/mocap.md): |u| <= 1 then reaches them with >= 10 % to spare.

@@ -21,9 +21,9 @@ from typing import Annotated, NamedTuple
 
 import numpy as np
 
-from dynaflow_drake.config_schema import Range
+from dynaflow_drake.config_schema import Range, violation
 from dynaflow_drake.errors import UserInputError
-from dynaflow_drake.robot.config import LEGS
+from dynaflow_drake.robot.config import per_joint_type
 
 
 @dc.dataclass
@@ -35,14 +35,13 @@ class FrictionCompensation:
     band: Annotated[float, Range(0.0, 1.0, "rad", open="lo")] = 0.02
 
     def check(self, key: str) -> None:
-        """One or three torques in [0, 10] N·m, a band in (0, 1] rad (UserInputError naming `key`)."""
+        """The fields' ranges (as the scenario schema states them) and one or three torques (UserInputError naming
+        `key`)."""
+        bad = violation(self)
+        if bad:
+            raise UserInputError(f"{key}.{bad[0]}: expected {bad[1]}, got {bad[2]!r}")
         if len(self.torque) not in (1, 3):
             raise UserInputError(f"{key}.torque: expected one value or three (abduction, hip, knee), got {self.torque!r}")
-        for i, t in enumerate(self.torque):
-            if not 0.0 <= t <= 10.0:  # NaN too
-                raise UserInputError(f"{key}.torque[{i}]: expected a number in [0, 10] N·m, got {t!r}")
-        if not 0.0 < self.band <= 1.0:
-            raise UserInputError(f"{key}.band: expected a number in (0, 1] rad, got {self.band!r}")
 
     def compensation(self) -> "Compensation | None":
         """These numbers per joint (None if every torque is 0)."""
@@ -59,10 +58,10 @@ class Compensation(NamedTuple):
 
 def make(torque_per_type, band: float) -> Compensation | None:
     """A Compensation from one torque for every joint or three (abduction, hip, knee); None if every torque is 0."""
-    per_type = np.broadcast_to(np.asarray(torque_per_type, float), 3)
-    if not np.any(per_type > 0):
+    per_joint = per_joint_type(torque_per_type)
+    if not np.any(per_joint > 0):
         return None
-    return Compensation(tuple(float(t) for t in np.tile(per_type, len(LEGS))), float(band))
+    return Compensation(tuple(float(t) for t in per_joint), float(band))
 
 
 def torque(comp: Compensation, q_target, q, xp=np):
