@@ -230,6 +230,7 @@ def test_info_json_and_table(generated, capsys):
     assert 0.0 <= info["fall_rate"] <= 1.0 and info["feasibility"]["trajectories"] == 2
     assert set(info["commands"]) == {"v_x", "v_y", "omega_z"}
     assert 0.0 <= info["command_informative"]["fraction"] <= 1.0 and info["command_informative"]["horizon"] == 16
+    assert 0.0 < info["constant_command_windows"] <= 1.0
     cov = info["coverage"]
     assert cov["gait_switch_windows"] == 0.0 and cov["starts_at_rest"] == 0.0  # SPEC: one gait each, 0.2 s warm-up
     assert all(r["with_switch"] in (0.0, None) or np.isnan(r["with_switch"]) for r in cov["gait_switch_windows_by_vx"])
@@ -238,6 +239,7 @@ def test_info_json_and_table(generated, capsys):
     assert cli.main(["data", "info", str(generated), "--replay", "0"]) == 0
     table = capsys.readouterr().out
     assert "trajectories x 25 steps" in table and "fall rate" in table and "feasibility" not in table
+    assert "(constant_command_windows): " in table
     assert "command-informative windows" in table and "hold a gait switch" in table
     assert "gait-switch windows per commanded v_x" in table and ">= 1.5" in table
 

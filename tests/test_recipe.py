@@ -174,3 +174,20 @@ def test_old_manifests_mean_what_they_meant():
     config = TrainConfig.from_dict(old)
     assert (config.initial_state_noise, config.gait_dropout, config.conditioning, config.gait_state_weights) == ({}, 0.0, "full", {})
     assert config == TrainConfig.load("command-small")
+
+
+def test_train_refuses_constant_command_windows_where_every_window_crosses_a_change(tmp_path, random_action_dataset):
+    import dataclasses
+
+    from dynaflow_drake.data.dataset import Dataset, save_dataset
+    from dynaflow_drake.flow.train import train
+
+    _, ds = random_action_dataset
+    commands = np.zeros_like(ds.commands)
+    commands[:, ::2, 0] = 0.5  # a new command every tick
+    path = tmp_path / "changing.npz"
+    save_dataset(path, Dataset(ds.states, commands, ds.gait, ds.actions, ds.meta))
+    config = dataclasses.replace(TrainConfig.load("small"), constant_command_windows=True)
+    with pytest.raises(UserInputError, match=r"constant_command_windows: no window of 16 steps keeps its command and gait"):
+        train(path, config, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()

@@ -103,3 +103,28 @@ def test_split_is_disjoint_deterministic_and_leaves_out_falls(ds):
     assert len(train_all) + len(held_all) == N and len(held_all) == 3
     with pytest.raises(UserInputError, match=r"held_out_fraction: expected a value in \[0, 1\), got 1.5"):
         split_by_trajectory(ds, 1.5)
+
+
+def test_constant_command_windows_leave_out_those_that_cross_a_change(ds):
+    same = batches.constant_command_windows(ds.commands, ds.gait, H)
+    assert same.shape == (N, T - H)
+    np.testing.assert_array_equal(same, np.broadcast_to(np.arange(T - H) >= CHANGE, same.shape))
+    gait = ds.gait.copy()
+    gait[0, CHANGE + 10:] = 1 - gait[0, 0]  # a gait switch at step 18 also breaks windows 8 … 13 of trajectory 0
+    assert not batches.constant_command_windows(ds.commands, gait, H)[0].any()
+
+
+def test_the_sampler_draws_constant_command_windows_only(ds):
+    idx = np.array([0, 2, 5])
+    arrays = batches.device_arrays(ds, idx, H, constant_command=True)
+    batch = batches.sample_windows(arrays, jax.random.PRNGKey(3), 64, H)
+    ref, _, start = _windows(ds, idx)
+    for m in range(64):
+        d = np.abs(ref["X1"] - np.asarray(batch["X1"][m])).max(axis=(1, 2))
+        assert start[d.argmin()] >= CHANGE and d.min() < 1e-5
+
+
+def test_constant_command_windows_need_one(ds):
+    every_tick = Dataset(ds.states, np.cumsum(np.ones_like(ds.commands), axis=1), ds.gait, ds.actions, ds.meta)
+    with pytest.raises(UserInputError, match=r"constant_command_windows: no window of 16 steps keeps its command"):
+        batches.device_arrays(every_tick, [0, 1], H, constant_command=True)

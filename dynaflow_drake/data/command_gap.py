@@ -8,6 +8,9 @@ z of x0 = states[i, t]. A window is command-informative when its gap exceeds `th
 rad/s): the robot is not yet moving as commanded, so x0 alone cannot tell where the window goes.
 The velocity is x0's own, not an average, so a gait whose velocity swings within a stride by more than
 the threshold (the scripted CPG's yaw rate) counts as informative too.
+
+The opposite case: a window that crosses a command (or gait) change after its first tick asks the planner to
+foresee a change its conditioning does not hold; `constant_command_windows` marks the windows that do not.
 """
 
 from __future__ import annotations
@@ -35,3 +38,14 @@ def informative_fraction(states: np.ndarray, commands: np.ndarray, horizon: int,
     """Fraction of the windows whose command gap exceeds threshold (NaN if there are none)."""
     gap = command_gap(states, commands, horizon)
     return float((gap > threshold).mean()) if gap.size else float("nan")
+
+
+def constant_command_windows(commands, gait, horizon: int) -> np.ndarray:
+    """(N, T − H) bool: True where window t's command and gait at ticks t+1 … t+H−1 (the ticks of its later
+    actions) equal those at t, the tick it is conditioned on."""
+    commands, gait = np.asarray(commands), np.asarray(gait)
+    n = commands.shape[1] - horizon
+    same = np.ones((commands.shape[0], n), bool)
+    for k in range(1, horizon):
+        same &= np.all(commands[:, k:k + n] == commands[:, :n], axis=-1) & (gait[:, k:k + n] == gait[:, :n])
+    return same

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynaflow_drake.data.command_gap import THRESHOLD, body_velocity, informative_fraction
+from dynaflow_drake.data.command_gap import THRESHOLD, body_velocity, constant_command_windows, informative_fraction
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.data.dataset import Dataset, dataset_hash
 from dynaflow_drake.data.feasibility import replay_report
@@ -47,6 +47,7 @@ def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 1
         "tracking_smooth_seconds": smooth_seconds,
         "command_informative": {"fraction": informative_fraction(ds.states, ds.commands, horizon), "threshold": THRESHOLD,
                                 "horizon": horizon},
+        "constant_command_windows": float(np.mean(constant_command_windows(ds.commands, ds.gait, horizon) if ds.n_steps > horizon else np.nan)),
         "coverage": coverage(ds, horizon),
         "dataset_hash": dataset_hash(ds),
         "meta": {k: ds.meta.get(k) for k in ("format_version", "source", "expert", "precision", "seed", "created_at", "model_hash", "simulator")},
@@ -116,7 +117,8 @@ def format_info(info: dict, path: str) -> str:
     ci, cov = info["command_informative"], info["coverage"]
     lines += [
         f"  command-informative windows (|command - body velocity of x0| > {ci['threshold']} in v_x, v_y or omega_z, "
-        f"H={ci['horizon']}): {100 * ci['fraction']:.1f} %",
+        f"H={ci['horizon']}): {100 * ci['fraction']:.1f} %; windows whose command and gait hold to their last action "
+        f"(constant_command_windows): {100 * info['constant_command_windows']:.1f} %",
         f"  coverage: {100 * cov['gait_switch_windows']:.1f} % of windows and {100 * cov['trajectories_with_gait_switch']:.1f} % "
         f"of trajectories hold a gait switch; {100 * cov['starts_at_rest']:.1f} % of trajectories start at rest",
         "  gait-switch windows per commanded v_x at the window's start (m/s): "

@@ -53,6 +53,8 @@ class TrainConfig:
     initial_state_noise: typing.Dict[str, float] = dataclasses.field(default_factory=dict)
     gait_dropout: Annotated[float, Range(0.0, 1.0, open="hi")] = 0.0  # fraction of training windows whose gait one-hot is zeroed
     conditioning: str = "full"  # what the network reads of c: "full" or "proprioceptive" (no base linear velocity)
+    # draw only windows whose command and gait hold until their last action (flow.batches); False: every window
+    constant_command_windows: bool = False
     mix_fraction: Annotated[float, Range(0.0, 1.0, open="hi")] = 0.0  # share of every batch drawn from the --mix dataset (e.g. recovery data)
     action_scale: str = "default"  # the robot's action scale, a name of robot.config.ACTION_SCALES (recorded in the checkpoint)
     log_every: Annotated[int, Range(1)] = 50

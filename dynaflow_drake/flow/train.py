@@ -227,14 +227,14 @@ def train(dataset_path: Path, config: TrainConfig, out: Path, resume: bool = Fal
         raise UserInputError("--init-from starts a new run; --resume continues the one in --out: pass one of them")
     source = load_checkpoint(init_from) if init_from is not None else None
     ds, train_idx, _, data_hash = _load_training_data(dataset_path, config)
-    arrays = batches.device_arrays(ds, train_idx, config.horizon)
+    arrays = batches.device_arrays(ds, train_idx, config.horizon, config.constant_command_windows)
     mix_hash = None
     if (mix is None) != (config.mix_windows == 0):
         raise UserInputError(f"--mix and mix_fraction go together: got --mix {mix} with mix_fraction {config.mix_fraction} "
                              f"({config.mix_windows} windows a batch)")
     if mix is not None:
         mix_ds, mix_idx, _, mix_hash = _load_training_data(mix, dataclasses.replace(config, held_out_fraction=0.0))
-        arrays["mix"] = batches.device_arrays(mix_ds, mix_idx, config.horizon)
+        arrays["mix"] = batches.device_arrays(mix_ds, mix_idx, config.horizon, config.constant_command_windows)
         if ("actions" in arrays) != ("actions" in arrays["mix"]):  # only sa reads them, and then both have them
             arrays.pop("actions", None)
             arrays["mix"].pop("actions", None)
