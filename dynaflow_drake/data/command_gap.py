@@ -44,7 +44,7 @@ def constant_command_windows(commands, gait, horizon: int) -> np.ndarray:
     """(N, T − H) bool: True where window t's command and gait at ticks t+1 … t+H−1 (the ticks of its later
     actions) equal those at t, the tick it is conditioned on."""
     commands, gait = np.asarray(commands), np.asarray(gait)
-    n = commands.shape[1] - horizon
+    n = max(0, commands.shape[1] - horizon)
     same = np.ones((commands.shape[0], n), bool)
     for k in range(1, horizon):
         same &= np.all(commands[:, k:k + n] == commands[:, :n], axis=-1) & (gait[:, k:k + n] == gait[:, :n])

@@ -38,6 +38,7 @@ def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 1
         per_gait[GAITS[gid]] = {"trajectories": int(sel.sum()), "fall_rate": float(falls[sel].mean()),
                                 "tracking_error": dict(zip(COMMAND_NAMES, map(float, err)))}
     steps_dt = ds.meta.get("control_dt", cfg.control_dt)
+    constant = constant_command_windows(ds.commands, ds.gait, horizon)
     info = {
         "trajectories": ds.n_trajectories, "steps": ds.n_steps, "control_dt": steps_dt,
         "seconds_per_trajectory": ds.n_steps * steps_dt, "hours": ds.n_trajectories * ds.n_steps * steps_dt / 3600.0,
@@ -47,7 +48,7 @@ def dataset_info(ds: Dataset, cfg: Go1Config, replay: int = 16, horizon: int = 1
         "tracking_smooth_seconds": smooth_seconds,
         "command_informative": {"fraction": informative_fraction(ds.states, ds.commands, horizon), "threshold": THRESHOLD,
                                 "horizon": horizon},
-        "constant_command_windows": float(np.mean(constant_command_windows(ds.commands, ds.gait, horizon) if ds.n_steps > horizon else np.nan)),
+        "constant_command_windows": float(constant.mean()) if constant.size else float("nan"),
         "coverage": coverage(ds, horizon),
         "dataset_hash": dataset_hash(ds),
         "meta": {k: ds.meta.get(k) for k in ("format_version", "source", "expert", "precision", "seed", "created_at", "model_hash", "simulator")},
