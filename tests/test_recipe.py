@@ -1,12 +1,15 @@
 """The authors' recipe ingredients as training-config keys: initial-state perturbation, gait-id dropout,
 proprioceptive conditioning, per-step and per-dimension weights; each off by default."""
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from dynaflow_drake.data.conditioning import COND_SLICES, conditioning, network_columns
+from dynaflow_drake.data.dataset import Dataset, save_dataset
 from dynaflow_drake.errors import UserInputError
 from dynaflow_drake.flow import batches
 from dynaflow_drake.flow.augment import PERTURBABLE, augment, perturbation_scale
@@ -14,7 +17,7 @@ from dynaflow_drake.flow.checkpoint import save_checkpoint
 from dynaflow_drake.flow.config import TrainConfig
 from dynaflow_drake.flow.model import network_input
 from dynaflow_drake.flow.planner import load_planner
-from dynaflow_drake.flow.train import fit_normalizers, loss_fn, Trainer, window_mask
+from dynaflow_drake.flow.train import fit_normalizers, loss_fn, train, Trainer, window_mask
 from dynaflow_drake.robot import state as S
 
 NOISE = {"joint_position": 0.05, "base_linear_velocity": 0.1, "base_angular_velocity": 0.25}  # the authors' magnitudes
@@ -177,11 +180,6 @@ def test_old_manifests_mean_what_they_meant():
 
 
 def test_train_refuses_constant_command_windows_where_every_window_crosses_a_change(tmp_path, random_action_dataset):
-    import dataclasses
-
-    from dynaflow_drake.data.dataset import Dataset, save_dataset
-    from dynaflow_drake.flow.train import train
-
     _, ds = random_action_dataset
     commands = np.zeros_like(ds.commands)
     commands[:, ::2, 0] = 0.5  # a new command every tick

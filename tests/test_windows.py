@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from dynaflow_drake.data.command_gap import constant_command_windows
 from dynaflow_drake.data.conditioning import COND_DIM, COND_SLICES, GAITS, conditioning
 from dynaflow_drake.data.dataset import Dataset, make_meta
 from dynaflow_drake.data.split import split_by_trajectory
@@ -106,12 +107,12 @@ def test_split_is_disjoint_deterministic_and_leaves_out_falls(ds):
 
 
 def test_constant_command_windows_leave_out_those_that_cross_a_change(ds):
-    same = batches.constant_command_windows(ds.commands, ds.gait, H)
+    same = constant_command_windows(ds.commands, ds.gait, H)
     assert same.shape == (N, T - H)
     np.testing.assert_array_equal(same, np.broadcast_to(np.arange(T - H) >= CHANGE, same.shape))
     gait = ds.gait.copy()
     gait[0, CHANGE + 10:] = 1 - gait[0, 0]  # a gait switch at step 18 also breaks windows 8 … 13 of trajectory 0
-    assert not batches.constant_command_windows(ds.commands, gait, H)[0].any()
+    assert not constant_command_windows(ds.commands, gait, H)[0].any()
 
 
 def test_the_sampler_draws_constant_command_windows_only(ds):

@@ -40,12 +40,17 @@ def informative_fraction(states: np.ndarray, commands: np.ndarray, horizon: int,
     return float((gap > threshold).mean()) if gap.size else float("nan")
 
 
+def windows_with_change(changed: np.ndarray, horizon: int, span: int) -> np.ndarray:
+    """(N, T − H) bool: True where window t holds a True of `changed` (N, T) at one of its steps t+1 … t+span."""
+    n = max(0, changed.shape[1] - horizon)
+    count = np.cumsum(changed, axis=1)
+    return (count[:, span:span + n] - count[:, :n]) > 0
+
+
 def constant_command_windows(commands, gait, horizon: int) -> np.ndarray:
     """(N, T − H) bool: True where window t's command and gait at ticks t+1 … t+H−1 (the ticks of its later
     actions) equal those at t, the tick it is conditioned on."""
     commands, gait = np.asarray(commands), np.asarray(gait)
-    n = max(0, commands.shape[1] - horizon)
-    same = np.ones((commands.shape[0], n), bool)
-    for k in range(1, horizon):
-        same &= np.all(commands[:, k:k + n] == commands[:, :n], axis=-1) & (gait[:, k:k + n] == gait[:, :n])
-    return same
+    changed = np.zeros(gait.shape, bool)
+    changed[:, 1:] = np.any(commands[:, 1:] != commands[:, :-1], axis=-1) | (gait[:, 1:] != gait[:, :-1])
+    return ~windows_with_change(changed, horizon, horizon - 1)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dynaflow_drake.data.command_gap import THRESHOLD, body_velocity, constant_command_windows, informative_fraction
+from dynaflow_drake.data.command_gap import THRESHOLD, body_velocity, constant_command_windows, informative_fraction, windows_with_change
 from dynaflow_drake.data.conditioning import GAITS
 from dynaflow_drake.data.dataset import Dataset, dataset_hash
 from dynaflow_drake.data.feasibility import replay_report
@@ -77,8 +77,7 @@ def coverage(ds: Dataset, horizon: int) -> dict:
                                 "abs_omega_z": pct(np.abs(v[..., 2][m])), "tilt_deg": pct(tilt[m])}
     n = ds.n_steps - horizon
     switch = np.concatenate([np.zeros((ds.n_trajectories, 1), bool), ds.gait[:, 1:] != ds.gait[:, :-1]], axis=1)
-    in_window = np.cumsum(switch, axis=1)  # a window t holds a switch if one happens at steps t+1 … t+H
-    windows = (in_window[:, horizon:horizon + n] - in_window[:, :n]) > 0 if n > 0 else np.zeros((0,), bool)
+    windows = windows_with_change(switch, horizon, horizon)  # a switch at steps t+1 … t+H
     at_rest = np.abs(ds.states[:, 0, S.BASE_LINVEL.start:]).max(axis=-1) < 1e-6
     return {"per_gait": per_gait, "gait_switch_windows": float(windows.mean()) if windows.size else float("nan"),
             "gait_switch_windows_by_vx": switch_windows_by_speed(ds.commands[:, :max(n, 0), 0], windows),
